@@ -1,0 +1,29 @@
+cmake_minimum_required(VERSION 3.0.2)
+project(dra_mppi_ros)
+
+find_package(catkin REQUIRED COMPONENTS message_generation std_msgs geometry_msgs)
+
+catkin_python_setup()
+
+add_message_files(
+  FILES
+  Agent.msg
+  AgentArray.msg
+  Prediction.msg
+  PredictionArray.msg
+  PlannerStatus.msg
+)
+
+generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+
+catkin_package(CATKIN_DEPENDS message_runtime std_msgs geometry_msgs)
+
+# Executables: thin wrappers around dra_mppi_ros. catkin writes relay scripts into devel/ and
+# install/ whose shebang is the configured PYTHON_EXECUTABLE (the venv with torch).
+catkin_install_python(
+  PROGRAMS
+  scripts/check_setup
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
+)
+
+install(DIRECTORY config launch rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

@@ -1,0 +1,73 @@
+# dra_mppi_ros: one-command set-up, tests and runs on Debian 12 (as root: installs what is missing).
+#   make setup        system packages, .venv with pinned requirements, catkin workspace in build/ws
+#   make test         setup, ruff, catkin_lint, pytest (unit + ROS integration tests)
+#   make demo         setup, one simulated crowd run through roslaunch, bag recorded and scored
+#   make experiments  the paper's Tables I/II (long: see README)
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+ROOT     := $(abspath .)
+VENV     := $(ROOT)/.venv
+PY       := $(VENV)/bin/python
+WS       := $(ROOT)/build/ws
+DEVEL    := $(WS)/devel
+STAMPS   := $(ROOT)/build/stamps
+ROSENV   := source $(DEVEL)/setup.bash
+PKG_PARTS := package.xml CMakeLists.txt setup.py msg scripts src config launch rviz test README.md
+PKG_SRCS := package.xml CMakeLists.txt setup.py $(wildcard msg/*.msg) $(wildcard scripts/*)
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: help setup system-packages test lint unit demo experiments benchmark clean
+
+help:
+	@sed -n 's/^#   //p' Makefile
+
+setup: $(STAMPS)/system $(STAMPS)/venv $(STAMPS)/catkin
+
+system-packages: $(STAMPS)/system
+
+# Re-checked on every run (fast: dpkg-query only); installs missing packages as root.
+# venv and catkin depend on it order-only, so re-checking rebuilds nothing.
+$(STAMPS)/system: FORCE
+	@mkdir -p $(STAMPS)
+	@PYTHONPATH=$(ROOT)/src /usr/bin/python3 -m dra_mppi_ros.tools.system_packages --install
+	@touch $@
+
+$(STAMPS)/venv: requirements.txt | $(STAMPS)/system
+	@mkdir -p $(STAMPS)
+	[ -x $(PY) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	@touch $@
+
+$(STAMPS)/catkin: $(PKG_SRCS) $(STAMPS)/venv
+	@# The package in the workspace is a folder of links to the package's parts (not a link to the
+	@# repository, which holds build/ and .venv/: rosrun's search would loop through them).
+	@rm -rf $(WS)/src/dra_mppi_ros && mkdir -p $(WS)/src/dra_mppi_ros
+	@for part in $(PKG_PARTS); do ln -sfn $(ROOT)/$$part $(WS)/src/dra_mppi_ros/$$part; done
+	cd $(WS) && catkin_make --source src --build build -DPYTHON_EXECUTABLE=$(PY) -DCATKIN_ENABLE_TESTING=OFF \
+	  -DCMAKE_BUILD_TYPE=Release > $(ROOT)/build/catkin_make.log 2>&1 \
+	  || { tail -40 $(ROOT)/build/catkin_make.log; exit 1; }
+	@touch $@
+
+FORCE:
+
+lint: setup
+	$(VENV)/bin/ruff check src scripts test benchmarks
+	$(VENV)/bin/catkin_lint --strict -W2 --ignore missing_directory $(ROOT)
+
+unit: setup
+	$(ROSENV) && $(PY) -m pytest test  # exit 5 (no tests collected) fails like any error
+
+test: setup lint unit
+
+demo: setup
+	$(ROSENV) && $(PY) scripts/demo
+
+experiments: setup
+	$(ROSENV) && $(PY) scripts/run_paper_experiments
+
+benchmark: setup
+	$(ROSENV) && $(PY) scripts/benchmark_planner
+
+clean:
+	rm -rf build .pytest_cache .ruff_cache

@@ -1,0 +1,1 @@
+"""Developer tooling that must run with the bare system interpreter (stdlib only)."""
