@@ -99,7 +99,7 @@ class MixturePrediction:
         return int(self.means.shape[2])
 
     @classmethod
-    def empty(cls, horizon: int, dt: float, stamp: float = 0.0, frame_id: str = "odom") -> "MixturePrediction":
+    def empty(cls, horizon: int, dt: float, stamp: float = 0.0, frame_id: str = "odom") -> MixturePrediction:
         return cls(
             ids=np.zeros(0, dtype=np.int64),
             radii=np.zeros(0),
@@ -111,7 +111,7 @@ class MixturePrediction:
             frame_id=frame_id,
         )
 
-    def select(self, keep: Sequence[bool]) -> "MixturePrediction":
+    def select(self, keep: Sequence[bool]) -> MixturePrediction:
         """The prediction restricted to the agents where ``keep`` is true."""
         keep = np.asarray(keep, dtype=bool)
         return MixturePrediction(

@@ -6,6 +6,6 @@ or a rosparam dictionary into a plain dict with defaults filled in, or raise :cl
 naming the offending key.
 """
 
-from dra_mppi_ros.configuration.schema import ConfigError, Field, Schema, load_yaml, load_validated
+from dra_mppi_ros.configuration.schema import ConfigError, Field, Schema, load_validated, load_yaml
 
 __all__ = ["ConfigError", "Field", "Schema", "load_yaml", "load_validated"]

@@ -102,7 +102,7 @@ class Schema:
     values, and returns a new dict with every default filled in.
     """
 
-    fields: Dict[str, Union[Field, "Schema"]]
+    fields: Dict[str, Union[Field, Schema]]
     doc: str = ""
     optional: bool = False
     extra: Dict[str, Any] = field(default_factory=dict)
@@ -165,7 +165,7 @@ def load_yaml(path: Union[str, os.PathLike]) -> Dict[str, Any]:
     """Read a YAML mapping; errors name the file."""
     path = os.fspath(path)
     try:
-        with open(path, "r") as stream:
+        with open(path) as stream:
             data = yaml.safe_load(stream)
     except OSError as exc:
         raise ConfigError("%s: cannot read config: %s" % (path, exc.strerror or exc)) from None

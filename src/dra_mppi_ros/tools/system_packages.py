@@ -51,7 +51,7 @@ def dpkg_installed(package: str) -> bool:
         ["dpkg-query", "-W", "-f=${Status}", package],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
-        universal_newlines=True,
+        text=True,
         check=False,
     )
     return result.returncode == 0 and result.stdout.strip().endswith("installed") and (
