@@ -1,0 +1,159 @@
+"""Scenario description: the corridor, the robot's task, the crowd, perception, timing.
+
+A scenario is a YAML file (``config/scenarios/*.yaml``) validated by :data:`SCENARIO_SCHEMA`. Every
+recorded run stores the validated scenario (plus run fields: planner, seed, run index) as YAML on
+``/scenario``, so a bag is self-describing: the scorer rebuilds a :class:`Scenario` from it and uses
+:meth:`Scenario.goal_reached` and :meth:`Scenario.collision_distance` exactly as the simulator does.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from dataclasses import dataclass
+from typing import Any, Dict, Optional, Union
+
+import numpy as np
+import yaml
+
+from dra_mppi_ros.configuration import ConfigError, Field, Schema, load_yaml
+
+ROBOT_SCHEMA = Schema(
+    {
+        "start": Field("list", [0.0, 0.0, 0.0], "start pose [x, y, yaw] (m, m, rad)", item="float", length=3),
+        "goal": Field("list", [35.0, 0.0], "goal position [x, y] (m): the end of the corridor", item="float", length=2),
+        "goal_tolerance": Field("float", 0.5, "goal reached within this distance along the path (m)", minimum=0.0),
+        "radius": Field("float", 0.3, "robot collision radius (m), Jackal-like", minimum=0.0),
+        "v_ref": Field("float", 2.0, "reference speed along the path (m/s), paper: 2", minimum=0.0),
+    }
+)
+
+CORRIDOR_SCHEMA = Schema(
+    {
+        "x_min": Field("float", -5.0, "corridor start (m)"),
+        "x_max": Field("float", 40.0, "corridor end (m)"),
+        "y_min": Field("float", -3.0, "lower wall (m); 6 m wide in the paper"),
+        "y_max": Field("float", 3.0, "upper wall (m)"),
+    }
+)
+
+PEDESTRIAN_SCHEMA = Schema(
+    {
+        "count": Field("int", 4, "number of pedestrians (paper: 4, 8, 12)", minimum=0),
+        "model": Field("str", "unimodal", "motion model", choices=("unimodal", "multimodal")),
+        "radius": Field("float", 0.3, "pedestrian radius (m), paper: 0.3", minimum=0.0),
+        "noise_std": Field("float", 0.3, "std of the velocity noise w_t (m/s), Sigma_w = s^2 I; paper: 0.3",
+                           minimum=0.0),
+        "preferred_speed_mean": Field("float", 1.3, "mean preferred walking speed (m/s)", minimum=0.0),
+        "preferred_speed_std": Field("float", 0.2, "std of preferred speed across agents (m/s)", minimum=0.0),
+        "preferred_speed_min": Field("float", 0.8, "clip preferred speeds below (m/s)", minimum=0.0),
+        "preferred_speed_max": Field("float", 1.8, "clip preferred speeds above (m/s)", minimum=0.0),
+        "switch_probability": Field("float", 0.025, "multimodal: per-step prob. of switching to diagonal",
+                                    minimum=0.0, maximum=1.0),
+        "chain_step": Field("float", 0.2, "multimodal: Markov-chain step (s), the planner's dt", minimum=0.0),
+        "spawn": Field("dict", {}, "spawn layout options (simulator-specific, see simulation.crowd)"),
+    }
+)
+
+PERCEPTION_SCHEMA = Schema(
+    {
+        "detection_noise_std": Field("float", 0.05, "std of detected positions (m)", minimum=0.0),
+        "labelled": Field("bool", False, "detections carry ids (motion capture) instead of PoseArray"),
+        "use_tracker": Field("bool", True, "runner: track detections (Kalman) instead of ground truth"),
+        "predictor": Field("str", "constant_velocity", "predictor name (see dra_mppi_ros.prediction)"),
+    }
+)
+
+SCENARIO_SCHEMA = Schema(
+    {
+        "name": Field("str", "corridor", "scenario name"),
+        "description": Field("str", "", "free text"),
+        "seed": Field("int", 0, "base random seed; run i uses seed + i", minimum=0),
+        "timeout": Field("float", 60.0, "run ends unsuccessfully after this (s)", minimum=0.0),
+        "sim_rate": Field("float", 20.0, "simulator rate (Hz), paper: 20", minimum=1.0),
+        "control_rate": Field("float", 5.0, "planner rate (Hz), paper: 5", minimum=0.1),
+        "stop_on_collision": Field("bool", False, "end the run at the first collision"),
+        "frame_id": Field("str", "odom", "world frame of all recorded positions"),
+        "corridor": CORRIDOR_SCHEMA,
+        "robot": ROBOT_SCHEMA,
+        "pedestrians": PEDESTRIAN_SCHEMA,
+        "perception": PERCEPTION_SCHEMA,
+        "simulator": Field("dict", {}, "social-force parameter overrides (see simulation.social_force)"),
+        "planner_overrides": Field("dict", {}, "planner config overrides for this scenario"),
+        "run": Field("dict", {}, "filled in per run: planner, seed, index, git commit, ..."),
+    }
+)
+
+
+@dataclass
+class Scenario:
+    """A validated scenario. ``data`` is the full validated mapping (what goes on ``/scenario``)."""
+
+    data: Dict[str, Any]
+
+    @classmethod
+    def from_dict(cls, data: Optional[Dict[str, Any]], source: str = "") -> Scenario:
+        return cls(SCENARIO_SCHEMA.validate(data or {}, source=source))
+
+    @classmethod
+    def from_yaml(cls, path: Union[str, os.PathLike]) -> Scenario:
+        return cls.from_dict(load_yaml(path), source=os.fspath(path))
+
+    @classmethod
+    def from_yaml_text(cls, text: str, source: str = "/scenario") -> Scenario:
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError("%s: invalid YAML: %s" % (source, exc)) from None
+        if not isinstance(data, dict):
+            raise ConfigError("%s: expected a YAML mapping" % source)
+        return cls.from_dict(data, source=source)
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.data, sort_keys=False)
+
+    def with_run(self, **fields: Any) -> Scenario:
+        """A copy whose ``run`` section holds ``fields`` (planner, seed, index, ...)."""
+        data = copy.deepcopy(self.data)
+        data["run"] = dict(data.get("run") or {}, **fields)
+        return Scenario(data)
+
+    # ---- task geometry -------------------------------------------------------------------------
+    @property
+    def start(self) -> np.ndarray:
+        return np.asarray(self.data["robot"]["start"], dtype=float)
+
+    @property
+    def goal(self) -> np.ndarray:
+        return np.asarray(self.data["robot"]["goal"], dtype=float)
+
+    @property
+    def reference_path(self) -> np.ndarray:
+        """[2, 2] polyline from the start position to the goal (the corridor centreline)."""
+        return np.stack([self.start[:2], self.goal])
+
+    @property
+    def path_length(self) -> float:
+        return float(np.linalg.norm(self.goal - self.start[:2]))
+
+    def progress(self, xy: np.ndarray) -> np.ndarray:
+        """Distance travelled along the start→goal line (m) for positions ``xy`` [..., 2]."""
+        direction = (self.goal - self.start[:2]) / max(self.path_length, 1e-9)
+        return (np.asarray(xy, dtype=float) - self.start[:2]) @ direction
+
+    def goal_reached(self, xy: np.ndarray) -> np.ndarray:
+        """True where the robot is within ``goal_tolerance`` of the end of the path (the corridor's end)."""
+        return self.progress(xy) >= self.path_length - self.data["robot"]["goal_tolerance"]
+
+    @property
+    def collision_distance(self) -> float:
+        """Robot–pedestrian centre distance below which they collide (m): r_robot + r_ped."""
+        return float(self.data["robot"]["radius"] + self.data["pedestrians"]["radius"])
+
+    @property
+    def sim_dt(self) -> float:
+        return 1.0 / float(self.data["sim_rate"])
+
+    @property
+    def control_dt(self) -> float:
+        return 1.0 / float(self.data["control_rate"])
