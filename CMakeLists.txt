@@ -1,7 +1,7 @@
 cmake_minimum_required(VERSION 3.0.2)
 project(dra_mppi_ros)
 
-find_package(catkin REQUIRED COMPONENTS message_generation std_msgs geometry_msgs)
+find_package(catkin REQUIRED COMPONENTS geometry_msgs message_generation std_msgs)
 
 catkin_python_setup()
 
@@ -9,14 +9,14 @@ add_message_files(
   FILES
   Agent.msg
   AgentArray.msg
+  PlannerStatus.msg
   Prediction.msg
   PredictionArray.msg
-  PlannerStatus.msg
 )
 
-generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+generate_messages(DEPENDENCIES geometry_msgs std_msgs)
 
-catkin_package(CATKIN_DEPENDS message_runtime std_msgs geometry_msgs)
+catkin_package(CATKIN_DEPENDS geometry_msgs message_runtime std_msgs)
 
 # Executables: thin wrappers around dra_mppi_ros. catkin writes relay scripts into devel/ and
 # install/ whose shebang is the configured PYTHON_EXECUTABLE (the venv with torch).

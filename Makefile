@@ -53,10 +53,11 @@ FORCE:
 
 lint: setup
 	$(VENV)/bin/ruff check src scripts test benchmarks
-	$(VENV)/bin/catkin_lint --strict -W2 --ignore missing_directory $(ROOT)
+	@# rosdep has no database offline: catkin_lint then ignores unknown dependencies (warned on stderr).
+	$(VENV)/bin/catkin_lint --strict -W2 --offline $(WS)/src/dra_mppi_ros
 
 unit: setup
-	$(ROSENV) && $(PY) -m pytest test  # exit 5 (no tests collected) fails like any error
+	$(ROSENV) && DRA_MPPI_ROS_REQUIRE_ROS=1 $(PY) -m pytest test  # exit 5 (no tests collected) fails like any error
 
 test: setup lint unit
 
