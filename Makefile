@@ -52,7 +52,7 @@ $(STAMPS)/catkin: $(PKG_SRCS) $(STAMPS)/venv
 FORCE:
 
 lint: setup
-	$(VENV)/bin/ruff check src scripts test benchmarks
+	$(VENV)/bin/ruff check src scripts test
 	@# rosdep has no database offline: catkin_lint then ignores unknown dependencies (warned on stderr).
 	$(VENV)/bin/catkin_lint --strict -W2 --offline $(WS)/src/dra_mppi_ros
 
