@@ -1,0 +1,257 @@
+"""Multi-target pedestrian tracker: one constant-velocity Kalman filter (filterpy) per pedestrian.
+
+Two input kinds, one per tracker instance:
+
+- labelled (motion capture): ``update_labelled(stamp, ids, positions)``; a detection updates the track
+  of its id, the published id is the label;
+- unlabelled (a people detector, ``PoseArray``): ``update_unlabelled(stamp, positions)``; detections
+  are gated on the squared Mahalanobis distance (chi², 2 dof) and matched by global nearest
+  neighbour (:mod:`dra_mppi_ros.tracking.association`); published ids come from a counter that
+  never repeats, drawn when a track is confirmed.
+
+Track life cycle: a detection no track takes starts a *tentative* track; it is *confirmed* (born,
+published) after ``confirmation_hits`` consecutive hits and discarded at its first miss before that.
+A confirmed track without updates for more than ``deletion_timeout`` seconds is deleted; between
+updates it coasts on its prediction. A pedestrian who returns after deletion is a new track.
+
+Every message predicts all filters to its stamp (variable ``dt``). Bad input never breaks the tracker:
+NaN/inf positions are dropped and counted, a message not newer than the last one is ignored with a
+warning, an id twice in one message keeps its first detection and warns, an empty message ages the
+tracks; wrong shapes or types raise ``ValueError`` and leave the tracker unchanged.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Dict, Mapping, Optional, Union
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from dra_mppi_ros.configuration import load_validated
+from dra_mppi_ros.tracking import association, detections, kalman
+from dra_mppi_ros.tracking.config import TRACKER_SCHEMA, chi2_gate
+from dra_mppi_ros.types import AgentSnapshot, AgentState
+
+LOGGER = logging.getLogger("dra_mppi_ros.tracking")
+
+LABELLED = "labelled"
+UNLABELLED = "unlabelled"
+
+#: Keys of :attr:`MultiTargetTracker.diagnostics` (counts since construction or :meth:`reset`).
+DIAGNOSTIC_KEYS = (
+    "messages",  # messages processed (not ignored)
+    "detections",  # usable detections processed
+    "dropped_nonfinite",  # detections with a NaN/inf coordinate
+    "duplicates",  # repeated ids within one labelled message
+    "out_of_order",  # messages whose stamp was not newer than the last processed one
+    "invalid_stamps",  # messages with a NaN/inf stamp
+    "births",  # tracks confirmed
+    "deletions",  # confirmed tracks deleted by the timeout
+    "tentative_discarded",  # tentative tracks that missed before confirmation
+)
+
+
+@dataclass
+class Track:
+    """One pedestrian's filter and life-cycle counters.
+
+    ``filter.x`` [4, 1] = ``[x, y, vx, vy]``, ``filter.P`` [4, 4]; ``id`` is the published id (the label
+    for labelled input, drawn at confirmation for unlabelled input, None while tentative).
+    """
+
+    filter: KalmanFilter
+    last_update: float
+    hits: int = 1
+    confirmed: bool = False
+    id: Optional[int] = None
+
+    def state(self, radius: float) -> AgentState:
+        x, p = self.filter.x[:, 0], self.filter.P
+        return AgentState(
+            id=int(self.id), position=x[0:2].copy(), velocity=x[2:4].copy(), radius=radius,
+            position_covariance=p[0:2, 0:2].copy(), velocity_covariance=p[2:4, 2:4].copy(),
+        )
+
+
+class MultiTargetTracker:
+    """Constant-velocity Kalman tracker of pedestrians; see the module docstring for the behaviour.
+
+    ``config``: a mapping validated by :data:`TRACKER_SCHEMA` (None: the defaults). Both update methods
+    return an :class:`AgentSnapshot` of the confirmed tracks at ``stamp``, sorted by id, each an
+    :class:`AgentState` with position [2], velocity [2], their covariances [2, 2] and the configured
+    radius.
+    """
+
+    def __init__(self, config: Optional[Mapping[str, Any]] = None) -> None:
+        self.config = TRACKER_SCHEMA.validate(config, where="tracker")
+        self._gate = chi2_gate(self.config["gate_probability"])
+        self.reset()
+
+    @classmethod
+    def from_yaml(cls, path: Union[str, os.PathLike]) -> MultiTargetTracker:
+        """A tracker configured by a YAML file (``config/tracker.yaml``)."""
+        return cls(load_validated(path, TRACKER_SCHEMA))
+
+    def reset(self) -> None:
+        """Forget all tracks, the last stamp, the input kind and the counts (ids keep increasing)."""
+        self._tracks: Dict[int, Track] = {}
+        self._next_key = 0
+        self._next_id = getattr(self, "_next_id", 0)
+        self._last_stamp: Optional[float] = None
+        self._mode: Optional[str] = None
+        self._frame_id = "odom"
+        self._counts = dict.fromkeys(DIAGNOSTIC_KEYS, 0)
+
+    @property
+    def diagnostics(self) -> Dict[str, int]:
+        """Counts (:data:`DIAGNOSTIC_KEYS`) plus the current ``confirmed_tracks`` and ``tentative_tracks``."""
+        counts = dict(self._counts)
+        counts["confirmed_tracks"] = sum(1 for t in self._tracks.values() if t.confirmed)
+        counts["tentative_tracks"] = sum(1 for t in self._tracks.values() if not t.confirmed)
+        return counts
+
+    @property
+    def last_stamp(self) -> Optional[float]:
+        """Stamp of the last processed message (s), None before the first."""
+        return self._last_stamp
+
+    def snapshot(self) -> AgentSnapshot:
+        """The confirmed tracks at the last processed stamp (an empty snapshot at 0 before any)."""
+        radius = self.config["agent_radius"]
+        confirmed = sorted((t for t in self._tracks.values() if t.confirmed), key=lambda t: t.id)
+        agents = [t.state(radius) for t in confirmed]
+        return AgentSnapshot(stamp=self._last_stamp if self._last_stamp is not None else 0.0,
+                             agents=agents, frame_id=self._frame_id)
+
+    def update_labelled(self, stamp: float, ids, positions, frame_id: str = "odom") -> AgentSnapshot:
+        """Process detections with known identities: ``ids`` [N] int, ``positions`` [N, 2] m at ``stamp`` s."""
+        clean = detections.clean(positions, ids)
+        return self._process(stamp, clean, LABELLED, frame_id)
+
+    def update_unlabelled(self, stamp: float, positions, frame_id: str = "odom") -> AgentSnapshot:
+        """Process anonymous detections ``positions`` [N, 2] m at ``stamp`` s (gating + GNN association)."""
+        clean = detections.clean(positions)
+        return self._process(stamp, clean, UNLABELLED, frame_id)
+
+    # -- one message ---------------------------------------------------------------------------
+
+    def _process(self, stamp: float, clean: detections.CleanDetections, mode: str, frame_id: str) -> AgentSnapshot:
+        if self._mode is not None and mode != self._mode:
+            raise ValueError(
+                "this tracker has processed %s detections; use another instance for %s ones" % (self._mode, mode)
+            )
+        try:
+            stamp = float(stamp)
+        except (TypeError, ValueError):
+            raise ValueError("stamp must be a number of seconds, got %r" % (stamp,)) from None
+        if not math.isfinite(stamp):
+            self._counts["invalid_stamps"] += 1
+            LOGGER.warning("tracker: ignoring a message with a non-finite stamp %r", stamp)
+            return self.snapshot()
+        if self._last_stamp is not None and stamp <= self._last_stamp:
+            self._counts["out_of_order"] += 1
+            LOGGER.warning(
+                "tracker: ignoring a message stamped %.6f, not newer than the last one (%.6f)", stamp, self._last_stamp
+            )
+            return self.snapshot()
+        self._mode = mode
+        self._frame_id = frame_id
+        self._counts["messages"] += 1
+        self._counts["detections"] += clean.positions.shape[0]
+        if clean.nonfinite:
+            self._counts["dropped_nonfinite"] += clean.nonfinite
+            LOGGER.warning("tracker: dropped %d detection(s) with a non-finite position", clean.nonfinite)
+        if clean.duplicates:
+            self._counts["duplicates"] += clean.duplicates
+            LOGGER.warning("tracker: %d repeated id(s) in one message, kept the first detection of each",
+                           clean.duplicates)
+
+        self._predict(stamp)
+        if mode == LABELLED:
+            matched, unmatched_positions, unmatched_labels = self._match_labelled(clean)
+        else:
+            matched, unmatched_positions = self._match_unlabelled(clean.positions)
+            unmatched_labels = [None] * len(unmatched_positions)
+        for key, position in matched:
+            self._correct(self._tracks[key], position, stamp)
+        self._retire_missed(stamp, {key for key, _ in matched})
+        for position, label in zip(unmatched_positions, unmatched_labels):
+            self._start_track(position, stamp, label)
+        self._last_stamp = stamp
+        return self.snapshot()
+
+    def _predict(self, stamp: float) -> None:
+        if self._last_stamp is None or not self._tracks:
+            return
+        dt = stamp - self._last_stamp
+        transition = kalman.transition(dt)
+        noise = kalman.process_noise(dt, self.config["process_noise_std"])
+        for track in self._tracks.values():
+            track.filter.predict(F=transition, Q=noise)
+
+    def _match_labelled(self, clean: detections.CleanDetections):
+        by_label = {t.id: key for key, t in self._tracks.items()}
+        matched, new_positions, new_labels = [], [], []
+        for label, position in zip(clean.ids.tolist(), clean.positions):
+            key = by_label.get(label)
+            if key is None:
+                new_positions.append(position)
+                new_labels.append(label)
+            else:
+                matched.append((key, position))
+        return matched, new_positions, new_labels
+
+    def _match_unlabelled(self, positions: np.ndarray):
+        keys = list(self._tracks)
+        if not keys or positions.shape[0] == 0:
+            return [], list(positions)
+        filters = [self._tracks[k].filter for k in keys]
+        predicted = np.array([kf.x[0:2, 0] for kf in filters])
+        innovation = np.array([kf.P[0:2, 0:2] + kf.R for kf in filters])
+        costs = association.squared_mahalanobis(predicted, innovation, positions)
+        pairs, _, unmatched = association.assign(costs, self._gate)
+        return [(keys[r], positions[c]) for r, c in pairs], [positions[c] for c in unmatched]
+
+    def _correct(self, track: Track, position: np.ndarray, stamp: float) -> None:
+        track.filter.update(position)
+        track.last_update = stamp
+        track.hits += 1
+        if not track.confirmed and track.hits >= self.config["confirmation_hits"]:
+            self._confirm(track)
+
+    def _confirm(self, track: Track) -> None:
+        track.confirmed = True
+        if track.id is None:
+            track.id = self._next_id
+            self._next_id += 1
+        self._counts["births"] += 1
+
+    def _retire_missed(self, stamp: float, updated) -> None:
+        timeout = self.config["deletion_timeout"]
+        for key in [k for k in self._tracks if k not in updated]:
+            track = self._tracks[key]
+            if not track.confirmed:
+                del self._tracks[key]
+                self._counts["tentative_discarded"] += 1
+            elif stamp - track.last_update > timeout:
+                del self._tracks[key]
+                self._counts["deletions"] += 1
+
+    def _start_track(self, position: np.ndarray, stamp: float, label: Optional[int]) -> None:
+        kf = kalman.new_filter(position, self.config["measurement_noise_std"], self.config["initial_velocity_std"])
+        track = Track(filter=kf, last_update=stamp, id=label)
+        self._tracks[self._next_key] = track
+        self._next_key += 1
+        if self.config["confirmation_hits"] <= 1:
+            self._confirm(track)
+
+    def __repr__(self) -> str:
+        counts = self.diagnostics
+        return "MultiTargetTracker(%d confirmed, %d tentative, last stamp %r)" % (
+            counts["confirmed_tracks"], counts["tentative_tracks"], self._last_stamp
+        )
+
