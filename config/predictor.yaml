@@ -1,0 +1,11 @@
+# Pedestrian predictor (dra_mppi_ros.prediction.make_predictor), validated by PREDICTOR_SCHEMA.
+name: constant_velocity            # constant_velocity | markov_chain
+horizon: 20                        # prediction steps T (paper: 20)
+dt: 0.2                            # seconds per step (paper: 0.2)
+noise_std: 0.3                     # velocity noise std s (m/s), Sigma_w = s^2 I (paper: 0.3 sim, 0.1 real robot)
+include_tracker_covariance: false  # add position cov + (i+1)^2 dt^2 velocity cov from the tracker
+markov_chain:
+  switch_probability: 0.025        # per step: horizontal -> diagonal (absorbing), paper: 0.025
+  switch_interval: 5               # steps per mode: T=20 -> 4 modes (paper)
+  diagonal_y_sign: 1               # diagonal B = [1/sqrt2, +-1/sqrt2]; x keeps the sign of vx
+  infer_state_from_heading: false  # heading > 22.5 deg: already diagonal, one mode of weight 1

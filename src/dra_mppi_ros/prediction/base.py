@@ -1,0 +1,107 @@
+"""Common part of the predictors: configuration, snapshot → arrays, noise covariances."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.prediction.config import PREDICTOR_SCHEMA
+from dra_mppi_ros.prediction.noise_model import motion_noise_covariances, tracker_covariances
+from dra_mppi_ros.types import AgentSnapshot, MixturePrediction
+
+LOGGER = logging.getLogger("dra_mppi_ros.prediction")
+
+
+@dataclass
+class AgentArrays:
+    """The agents of a snapshot stacked: ``ids`` [N], ``radii`` [N], ``positions`` [N, 2],
+    ``velocities`` [N, 2], ``position_covariances`` and ``velocity_covariances`` [N, 2, 2] (zeros where
+    the snapshot has none)."""
+
+    ids: np.ndarray
+    radii: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    position_covariances: np.ndarray
+    velocity_covariances: np.ndarray
+
+    @classmethod
+    def from_snapshot(cls, snapshot: AgentSnapshot) -> AgentArrays:
+        """Stack the agents; agents with a non-finite value are dropped with a warning."""
+        rows = []
+        zero = np.zeros((2, 2))
+        for agent in snapshot.agents:
+            pos_cov = zero if agent.position_covariance is None else agent.position_covariance
+            vel_cov = zero if agent.velocity_covariance is None else agent.velocity_covariance
+            values = (agent.position, agent.velocity, pos_cov, vel_cov, np.float64(agent.radius))
+            if not all(np.all(np.isfinite(v)) for v in values):
+                LOGGER.warning("predictor: dropped agent %s with a non-finite state", agent.id)
+                continue
+            rows.append((agent.id, agent.radius, agent.position, agent.velocity, pos_cov, vel_cov))
+        if not rows:
+            return cls(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)),
+                       np.zeros((0, 2, 2)), np.zeros((0, 2, 2)))
+        ids, radii, positions, velocities, pos_covs, vel_covs = zip(*rows)
+        return cls(np.array(ids, dtype=np.int64), np.array(radii, dtype=float), np.array(positions),
+                   np.array(velocities), np.array(pos_covs), np.array(vel_covs))
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+
+class Predictor:
+    """Base of the predictors: ``predict(snapshot) -> MixturePrediction`` over ``horizon`` steps of ``dt``.
+
+    ``config`` is validated by :data:`PREDICTOR_SCHEMA` (None: defaults); a ``name`` given in it must be
+    this predictor's. Subclasses set :attr:`name` and implement :meth:`_predict_arrays`.
+    """
+
+    name = ""
+
+    def __init__(self, config: Optional[Mapping[str, Any]] = None) -> None:
+        if config is not None and "name" in config and config["name"] != self.name:
+            raise ConfigError("predictor.name: %r configured for the %s predictor" % (config["name"], self.name))
+        data = dict(config or {})
+        data["name"] = self.name
+        self.config = PREDICTOR_SCHEMA.validate(data, where="predictor")
+        self.horizon = int(self.config["horizon"])
+        self.dt = float(self.config["dt"])
+        self.noise_std = float(self.config["noise_std"])
+        self.include_tracker_covariance = bool(self.config["include_tracker_covariance"])
+        #: Σ_i of the noise model, [T, 2, 2].
+        self.motion_covariances = motion_noise_covariances(self.horizon, self.dt, self.noise_std)
+
+    @property
+    def num_modes(self) -> int:
+        """N_m of every prediction this predictor makes."""
+        raise NotImplementedError
+
+    def predict(self, snapshot: AgentSnapshot) -> MixturePrediction:
+        """Forecast every agent of ``snapshot`` from ``snapshot.stamp`` on; step i is at stamp + (i+1) dt."""
+        agents = AgentArrays.from_snapshot(snapshot)
+        n, m, t = len(agents), self.num_modes, self.horizon
+        if n == 0:
+            means, covariances, weights = np.zeros((0, m, t, 2)), np.zeros((0, m, t, 2, 2)), np.zeros((0, m))
+        else:
+            means, covariances, weights = self._predict_arrays(agents)
+        return MixturePrediction(
+            ids=agents.ids, radii=agents.radii, means=means, covariances=covariances, weights=weights,
+            dt=self.dt, stamp=float(snapshot.stamp), frame_id=snapshot.frame_id,
+        )
+
+    def base_covariances(self, agents: AgentArrays) -> np.ndarray:
+        """Noise-model covariances [N, T, 2, 2], plus the tracker's when configured."""
+        covariances = np.broadcast_to(self.motion_covariances, (len(agents), self.horizon, 2, 2))
+        if self.include_tracker_covariance:
+            covariances = covariances + tracker_covariances(
+                agents.position_covariances, agents.velocity_covariances, self.horizon, self.dt
+            )
+        return np.array(covariances)
+
+    def _predict_arrays(self, agents: AgentArrays):
+        """``(means [N, N_m, T, 2], covariances [N, N_m, T, 2, 2], weights [N, N_m])`` for N ≥ 1 agents."""
+        raise NotImplementedError

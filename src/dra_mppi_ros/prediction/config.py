@@ -1,0 +1,51 @@
+"""Predictor parameters: :data:`PREDICTOR_SCHEMA`, mirrored by ``config/predictor.yaml``."""
+
+from __future__ import annotations
+
+from dra_mppi_ros.configuration import Field, Schema
+
+#: Names of the registered predictors (:data:`dra_mppi_ros.prediction.PREDICTORS`).
+PREDICTOR_NAMES = ("constant_velocity", "markov_chain")
+
+MARKOV_CHAIN_SCHEMA = Schema(
+    {
+        "switch_probability": Field(
+            "float", 0.025,
+            "probability per step of dt that a horizontally walking pedestrian turns diagonal (paper: 0.025); "
+            "the diagonal state is absorbing", minimum=0.0, maximum=1.0,
+        ),
+        "switch_interval": Field(
+            "int", 5, "steps per mode: mode b holds the first switches in steps [b*k, (b+1)*k), the last mode "
+            "also 'no switch in the horizon'; T=20, k=5 -> 4 modes (paper)", minimum=1,
+        ),
+        "diagonal_y_sign": Field(
+            "int", 1, "sign of y along the diagonal B = [1/sqrt2, +-1/sqrt2] (x keeps the sign of vx)",
+            choices=(1, -1),
+        ),
+        "infer_state_from_heading": Field(
+            "bool", False,
+            "a pedestrian heading closer to the diagonal than to the horizontal (> 22.5 deg) is taken to be "
+            "in the diagonal state already: one diagonal mode with weight 1 along its own y sign",
+        ),
+    },
+    doc="Markov-chain mixture predictor (paper: Pedestrians with Mixture of Gaussians).",
+)
+
+PREDICTOR_SCHEMA = Schema(
+    {
+        "name": Field("str", "constant_velocity", "predictor to use", choices=PREDICTOR_NAMES),
+        "horizon": Field("int", 20, "prediction steps T (paper: 20)", minimum=1),
+        "dt": Field("float", 0.2, "seconds per step (paper: 0.2, the planner's)", minimum=1e-6),
+        "noise_std": Field(
+            "float", 0.3,
+            "std s of the velocity noise w_t (m/s), Sigma_w = s^2 I; step i adds (i+1) dt^2 Sigma_w "
+            "(paper: 0.3 in simulation, 0.1 on the real robot)", minimum=1e-6,
+        ),
+        "include_tracker_covariance": Field(
+            "bool", False,
+            "add the tracker's uncertainty: position cov + (i+1)^2 dt^2 velocity cov",
+        ),
+        "markov_chain": MARKOV_CHAIN_SCHEMA,
+    },
+    doc="Pedestrian predictors producing MixturePrediction (dra_mppi_ros.prediction).",
+)
