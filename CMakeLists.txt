@@ -22,6 +22,7 @@ catkin_package(CATKIN_DEPENDS geometry_msgs message_runtime std_msgs)
 # install/ whose shebang is the configured PYTHON_EXECUTABLE (the venv with torch).
 catkin_install_python(
   PROGRAMS
+  scripts/benchmark_perception
   scripts/check_setup
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )

@@ -96,6 +96,44 @@ def test_no_id_switch_when_two_pedestrians_cross_at_0_8_m(kind):
     assert switches == 0
 
 
+def test_long_run_in_a_crowd_gives_one_stable_track_per_pedestrian():
+    """20 pedestrians in lanes 0.8 m apart (alternate lanes opposite) for 25 s: rare gate misses must
+    not grow into duplicate tracks, and no id changes hands."""
+    rng = np.random.default_rng(4)
+    count, lanes = 20, 8
+    lane = np.arange(count) % lanes
+    start = np.stack([(np.arange(count) // lanes) * 4.0 + rng.uniform(0, 2, lanes)[lane], -2.8 + 0.8 * lane], axis=1)
+    velocity = np.stack([rng.uniform(0.8, 1.8, lanes)[lane] * np.where(lane % 2 == 0, 1.0, -1.0),
+                         np.zeros(count)], axis=1)
+    tracker = MultiTargetTracker()
+    owners = {}
+    for k in range(500):
+        truth = start + velocity * k * DT
+        measured = truth + rng.normal(0.0, NOISE, truth.shape)
+        snapshot = tracker.update_unlabelled(k * DT, measured[rng.permutation(count)])
+        if k >= 3:
+            assert len(snapshot.agents) == count
+            for i in range(count):
+                assert owners.setdefault(i, nearest(snapshot, truth[i]).id) == nearest(snapshot, truth[i]).id
+    assert tracker.diagnostics["births"] == count and tracker.diagnostics["deletions"] == 0
+
+
+def test_newborn_track_does_not_steal_the_detections_of_a_confirmed_one():
+    """An outlier outside the gate starts a tentative track; the next detections lie inside the
+    confirmed track's gate but nearer (in Mahalanobis terms) to the wide newborn. They belong to the
+    confirmed track: no duplicate is born and the confirmed track follows them."""
+    tracker = MultiTargetTracker()
+    for k in range(40):
+        tracker.update_unlabelled(k * DT, [[0.0, 0.0]])
+    tracker.update_unlabelled(40 * DT, [[0.4, 0.0]])  # d² ≈ 49 > 13.8: a new tentative track
+    assert tracker.diagnostics["tentative_tracks"] == 1
+    for k in range(41, 45):
+        snapshot = tracker.update_unlabelled(k * DT, [[0.2, 0.0]])  # d² ≈ 12 to the confirmed track
+    assert tracker.diagnostics["births"] == 1 and tracker.diagnostics["tentative_discarded"] == 1
+    (agent,) = snapshot.agents
+    assert agent.id == 0 and agent.position[0] > 0.1
+
+
 def test_track_deleted_after_timeout_and_returning_pedestrian_gets_new_id():
     config = {"deletion_timeout": 0.5, "confirmation_hits": 3}
     tracker = MultiTargetTracker(config)

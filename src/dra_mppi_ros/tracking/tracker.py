@@ -6,8 +6,9 @@ Two input kinds, one per tracker instance:
   of its id, the published id is the label;
 - unlabelled (a people detector, ``PoseArray``): ``update_unlabelled(stamp, positions)``; detections
   are gated on the squared Mahalanobis distance (chi², 2 dof) and matched by global nearest
-  neighbour (:mod:`dra_mppi_ros.tracking.association`); published ids come from a counter that
-  never repeats, drawn when a track is confirmed.
+  neighbour (:mod:`dra_mppi_ros.tracking.association`), confirmed tracks first, then tentative
+  tracks with the detections left; published ids come from a counter that never repeats, drawn
+  when a track is confirmed.
 
 Track life cycle: a detection no track takes starts a *tentative* track; it is *confirmed* (born,
 published) after ``confirmation_hits`` consecutive hits and discarded at its first miss before that.
@@ -206,15 +207,23 @@ class MultiTargetTracker:
         return matched, new_positions, new_labels
 
     def _match_unlabelled(self, positions: np.ndarray):
-        keys = list(self._tracks)
-        if not keys or positions.shape[0] == 0:
-            return [], list(positions)
-        filters = [self._tracks[k].filter for k in keys]
-        predicted = np.array([kf.x[0:2, 0] for kf in filters])
-        innovation = np.array([kf.P[0:2, 0:2] + kf.R for kf in filters])
-        costs = association.squared_mahalanobis(predicted, innovation, positions)
-        pairs, _, unmatched = association.assign(costs, self._gate)
-        return [(keys[r], positions[c]) for r, c in pairs], [positions[c] for c in unmatched]
+        """Confirmed tracks pick first, tentative tracks share the leftovers: a newborn track's wide
+        covariance must not let it steal the detections of an established one (which would coast
+        while the newborn grows into a duplicate)."""
+        matched = []
+        free = np.arange(positions.shape[0])
+        for confirmed in (True, False):
+            keys = [k for k, t in self._tracks.items() if t.confirmed == confirmed]
+            if not keys or free.size == 0:
+                continue
+            filters = [self._tracks[k].filter for k in keys]
+            predicted = np.array([kf.x[0:2, 0] for kf in filters])
+            innovation = np.array([kf.P[0:2, 0:2] + kf.R for kf in filters])
+            costs = association.squared_mahalanobis(predicted, innovation, positions[free])
+            pairs, _, unmatched = association.assign(costs, self._gate)
+            matched.extend((keys[r], positions[free[c]]) for r, c in pairs)
+            free = free[unmatched]
+        return matched, [positions[c] for c in free]
 
     def _correct(self, track: Track, position: np.ndarray, stamp: float) -> None:
         track.filter.update(position)
