@@ -51,7 +51,16 @@ PEDESTRIAN_SCHEMA = Schema(
         "switch_probability": Field("float", 0.025, "multimodal: per-step prob. of switching to diagonal",
                                     minimum=0.0, maximum=1.0),
         "chain_step": Field("float", 0.2, "multimodal: Markov-chain step (s), the planner's dt", minimum=0.0),
-        "spawn": Field("dict", {}, "spawn layout options (simulator-specific, see simulation.crowd)"),
+        "noise_step": Field(
+            "float", 0.2,
+            "step dt (s) of the paper's noise model d_{t+1} = d_t + (v + w_t) dt: w_t is drawn every noise_step "
+            "and held over the simulator steps within (the planner's dt, as the predictor assumes)", minimum=0.0,
+        ),
+        "diagonal_y_sign": Field(
+            "int", 1, "multimodal: y sign of the diagonal B = [+-1/sqrt2, 1/sqrt2 * sign] (x follows the walking "
+            "direction); the predictor's markov_chain.diagonal_y_sign must agree", choices=(1, -1),
+        ),
+        "spawn": Field("dict", {}, "spawn layout options (see simulation.spawn.SPAWN_SCHEMA)"),
     }
 )
 
@@ -61,6 +70,8 @@ PERCEPTION_SCHEMA = Schema(
         "labelled": Field("bool", False, "detections carry ids (motion capture) instead of PoseArray"),
         "use_tracker": Field("bool", True, "runner: track detections (Kalman) instead of ground truth"),
         "predictor": Field("str", "constant_velocity", "predictor name (see dra_mppi_ros.prediction)"),
+        "tracker_overrides": Field("dict", {}, "runner: overrides of config/tracker.yaml for this scenario"),
+        "predictor_overrides": Field("dict", {}, "runner: overrides of config/predictor.yaml for this scenario"),
     }
 )
 

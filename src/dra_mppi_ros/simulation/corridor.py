@@ -1,0 +1,40 @@
+"""The corridor: an axis-aligned strip ``x_min <= x <= x_max`` between walls at ``y_min`` and ``y_max``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dra_mppi_ros.configuration import ConfigError
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """Corridor bounds (m). Pedestrians walk along x; the walls are the lines ``y = y_min`` and ``y = y_max``."""
+
+    x_min: float = -5.0
+    x_max: float = 40.0
+    y_min: float = -3.0
+    y_max: float = 3.0
+
+    def __post_init__(self) -> None:
+        if not (self.x_max > self.x_min and self.y_max > self.y_min):
+            raise ConfigError(
+                "corridor: need x_min < x_max and y_min < y_max, got x [%r, %r], y [%r, %r]"
+                % (self.x_min, self.x_max, self.y_min, self.y_max)
+            )
+
+    @classmethod
+    def from_scenario(cls, scenario) -> Corridor:
+        c = scenario.data["corridor"]
+        return cls(c["x_min"], c["x_max"], c["y_min"], c["y_max"])
+
+    @property
+    def width(self) -> float:
+        return self.y_max - self.y_min
+
+    def wall_distance(self, positions: np.ndarray) -> np.ndarray:
+        """Distance (m) of each position [N, 2] to the nearer wall [N] (negative outside the walls)."""
+        y = np.asarray(positions, dtype=float)[..., 1]
+        return np.minimum(y - self.y_min, self.y_max - y)
