@@ -13,7 +13,8 @@ Two input kinds, one per tracker instance:
 Track life cycle: a detection no track takes starts a *tentative* track; it is *confirmed* (born,
 published) after ``confirmation_hits`` consecutive hits and discarded at its first miss before that.
 A confirmed track without updates for more than ``deletion_timeout`` seconds is deleted; between
-updates it coasts on its prediction. A pedestrian who returns after deletion is a new track.
+updates it coasts on its prediction. A pedestrian who returns after deletion is a new track (a
+new id when unlabelled; a fresh filter under the same label when labelled).
 
 Every message predicts all filters to its stamp (variable ``dt``). Bad input never breaks the tracker:
 NaN/inf positions are dropped and counted, a message not newer than the last one is ignored with a
