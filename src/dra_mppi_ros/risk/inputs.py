@@ -1,0 +1,175 @@
+"""Conversion and validation of the risk estimators' inputs (torch or numpy in, torch out).
+
+Shapes: ``positions`` [K, T, 2] robot positions of K rollouts over T steps; ``means``
+[N_o, N_m, T, 2], ``covariances`` [N_o, N_m, T, 2, 2], ``weights`` [N_o, N_m] a Gaussian mixture per
+agent; ``radius`` a float or [N_o] (robot radius + agent radius, m).
+
+Modes whose weight is zero are padding: they are dropped before any check, so their means and
+covariances may hold anything. The remaining (active) modes are flattened to Q = Σ_o #active(o)
+entries with the owning agent's index, which is what every estimator works on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Optional, Union
+
+import numpy as np
+import torch
+
+#: Smallest standard deviation (m) a covariance is floored to, so that a deterministic prediction
+#: (zero covariance) is a sharp but finite Gaussian.
+MIN_STD = 1e-4
+
+ArrayLike = Union[np.ndarray, torch.Tensor]
+
+
+class RiskInputError(ValueError):
+    """An input of a risk estimator has the wrong shape, a non-finite value or an invalid value."""
+
+
+@dataclass
+class MixtureInputs:
+    """Validated inputs, flattened over the active modes, on one device in one dtype.
+
+    - ``positions`` [K, T, 2], relative to ``origin``
+    - ``means`` [Q, T, 2] (relative to ``origin``), ``covariances`` [Q, T, 2, 2]
+    - ``weights`` [Q], ``agent`` [Q] int64 index of the owning agent, ``radius`` [Q] combined radius
+    - ``agent_radius`` [N_o]; ``num_agents`` N_o (agents whose modes all have zero weight still count)
+    - ``origin`` [2] (float64 tensor) that was subtracted from positions and means
+    """
+
+    positions: torch.Tensor
+    means: torch.Tensor
+    covariances: torch.Tensor
+    weights: torch.Tensor
+    agent: torch.Tensor
+    radius: torch.Tensor
+    agent_radius: torch.Tensor
+    num_agents: int
+    origin: torch.Tensor
+
+    @property
+    def num_rollouts(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def horizon(self) -> int:
+        return int(self.positions.shape[1])
+
+    @property
+    def num_modes(self) -> int:
+        return int(self.means.shape[0])
+
+
+def _as_tensor(value: Any, name: str, device: torch.device) -> torch.Tensor:
+    """``value`` as a tensor on ``device``, keeping float64 precision until the origin is removed."""
+    if isinstance(value, torch.Tensor):
+        tensor = value.detach()
+        if not tensor.is_floating_point():
+            tensor = tensor.to(torch.float64)
+        return tensor.to(device)
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise RiskInputError("%s: cannot be read as a float array (%s)" % (name, error)) from None
+    return torch.from_numpy(array).to(device)
+
+
+def _check_finite(tensor: torch.Tensor, name: str) -> None:
+    if not bool(torch.isfinite(tensor).all()):
+        bad = torch.nonzero(~torch.isfinite(tensor))[0].tolist()
+        raise RiskInputError("%s contains NaN or inf (first at index %s)" % (name, bad))
+
+
+def resolve_device(positions: Any, device: Optional[Union[str, torch.device]]) -> torch.device:
+    """``device`` if given, else the device of ``positions`` when it is a tensor, else the CPU."""
+    if device is not None:
+        return torch.device(device)
+    if isinstance(positions, torch.Tensor):
+        return positions.device
+    return torch.device("cpu")
+
+
+def prepare_inputs(
+    positions: ArrayLike,
+    means: ArrayLike,
+    covariances: ArrayLike,
+    weights: ArrayLike,
+    radius: Union[float, ArrayLike],
+    device: torch.device,
+    dtype: torch.dtype,
+) -> MixtureInputs:
+    """Check shapes and values, drop zero-weight modes, re-centre, convert to ``dtype``.
+
+    Raises :class:`RiskInputError` naming the input on a wrong shape, a NaN / inf in a used value, a
+    negative weight, a non-positive radius or a covariance that is not positive semi-definite.
+    """
+    pos = _as_tensor(positions, "positions", device)
+    if pos.ndim != 3 or pos.shape[-1] != 2:
+        raise RiskInputError("positions must be [K, T, 2], got %s" % (tuple(pos.shape),))
+    k, steps = int(pos.shape[0]), int(pos.shape[1])
+    mu = _as_tensor(means, "means", device)
+    cov = _as_tensor(covariances, "covariances", device)
+    w = _as_tensor(weights, "weights", device)
+    if mu.ndim != 4 or mu.shape[-1] != 2:
+        raise RiskInputError("means must be [N_o, N_m, T, 2], got %s" % (tuple(mu.shape),))
+    n_o, n_m = int(mu.shape[0]), int(mu.shape[1])
+    if int(mu.shape[2]) != steps:
+        raise RiskInputError("means have %d steps but positions have %d" % (int(mu.shape[2]), steps))
+    if tuple(cov.shape) != (n_o, n_m, steps, 2, 2):
+        raise RiskInputError(
+            "covariances must be %s, got %s" % ((n_o, n_m, steps, 2, 2), tuple(cov.shape))
+        )
+    if tuple(w.shape) != (n_o, n_m):
+        raise RiskInputError("weights must be %s, got %s" % ((n_o, n_m), tuple(w.shape)))
+    rad = _as_tensor(radius, "radius", device).reshape(-1)
+    if rad.numel() == 1:
+        rad = rad.expand(n_o)
+    if rad.numel() != n_o:
+        raise RiskInputError("radius must be a float or [N_o=%d], got %d values" % (n_o, rad.numel()))
+    _check_finite(pos, "positions")
+    _check_finite(w, "weights")
+    _check_finite(rad, "radius")
+    if bool((w < 0).any()):
+        raise RiskInputError("weights must be non-negative")
+    if n_o and bool((rad <= 0).any()):
+        raise RiskInputError("radius must be positive")
+
+    if k and steps:
+        origin = pos[0, 0].to(torch.float64)
+    else:
+        origin = torch.zeros(2, dtype=torch.float64, device=device)
+    active = w > 0
+    agent_index = torch.arange(n_o, device=device)[:, None].expand(n_o, n_m)[active]
+    mu_active = mu[active]
+    cov_active = cov[active]
+    _check_finite(mu_active, "means (modes with positive weight)")
+    _check_finite(cov_active, "covariances (modes with positive weight)")
+    cov_active = 0.5 * (cov_active + cov_active.transpose(-1, -2))
+    if cov_active.numel():
+        a, b, c = cov_active[..., 0, 0], cov_active[..., 0, 1], cov_active[..., 1, 1]
+        scale = (a + c).clamp_min(MIN_STD**2)
+        minor = 0.5 * (a + c) - torch.sqrt((0.5 * (a - c)) ** 2 + b * b)
+        if bool((minor < -1e-6 * scale).any()) or bool((a < 0).any()) or bool((c < 0).any()):
+            raise RiskInputError("covariances must be positive semi-definite")
+
+    return MixtureInputs(
+        positions=(pos.to(torch.float64) - origin).to(dtype),
+        means=(mu_active.to(torch.float64) - origin).to(dtype),
+        covariances=cov_active.to(dtype),
+        weights=w[active].to(dtype),
+        agent=agent_index,
+        radius=rad.to(dtype)[agent_index],
+        agent_radius=rad.to(dtype),
+        num_agents=n_o,
+        origin=origin,
+    )
+
+
+def combine_agents(agent_probability: torch.Tensor) -> torch.Tensor:
+    """Joint CP under independence, 1 − Π_o (1 − P^o): [K, T, N_o] → [K, T] (P^o clamped to [0, 1])."""
+    if agent_probability.shape[-1] == 0:
+        return agent_probability.new_zeros(agent_probability.shape[:-1])
+    survival = (1.0 - agent_probability.clamp(0.0, 1.0)).prod(dim=-1)
+    return (1.0 - survival).clamp(0.0, 1.0)
