@@ -1,0 +1,51 @@
+<?xml version="1.0"?>
+<!--
+  DRA-MPPI on a real robot: tracker + predictor + planner (no simulator).
+
+    roslaunch dra_mppi_ros robot.launch detections:=/mocap/pedestrians labelled:=true cmd_vel:=/jackal/cmd_vel
+
+  In:  odometry (nav_msgs/Odometry) on $(arg odom), pedestrian detections on $(arg detections):
+       geometry_msgs/PoseArray (labelled:=false, a people detector) or dra_mppi_ros/AgentArray with ids
+       (labelled:=true, motion capture); all in the planning frame $(arg frame_id).
+  Out: the velocity set-point (geometry_msgs/Twist) on $(arg cmd_vel); /planner/status, /planner/plan,
+       /planner/markers. The reference path is config reference.path (planner_config) or any nav_msgs/Path
+       on $(arg reference_topic).
+-->
+<launch>
+  <arg name="detections" default="/pedestrians/detections" doc="topic of the detections (mocap poses)"/>
+  <arg name="labelled" default="false" doc="detections are dra_mppi_ros/AgentArray with ids (mocap)"/>
+  <arg name="odom" default="/odom" doc="robot odometry"/>
+  <arg name="cmd_vel" default="/cmd_vel" doc="where the velocity set-point goes"/>
+  <arg name="reference_topic" default="/reference_path" doc="nav_msgs/Path replacing the configured path"/>
+  <arg name="frame_id" default="odom" doc="planning frame of odometry, detections and path"/>
+  <arg name="planner" default="dra_mppi" doc="dra_mppi | vanilla_mppi"/>
+  <arg name="predictor" default="constant_velocity" doc="constant_velocity | markov_chain"/>
+  <arg name="planner_config" default="$(find dra_mppi_ros)/config/planner.yaml"/>
+  <arg name="tracker_config" default="$(find dra_mppi_ros)/config/tracker.yaml"/>
+  <arg name="predictor_config" default="$(find dra_mppi_ros)/config/predictor.yaml"/>
+  <arg name="rviz" default="false"/>
+  <arg name="output" default="screen"/>
+
+  <node pkg="dra_mppi_ros" type="tracker_node" name="tracker" output="$(arg output)">
+    <remap from="/pedestrians/detections" to="$(arg detections)"/>
+    <param name="config_file" value="$(arg tracker_config)"/>
+    <param name="input" value="labelled" if="$(arg labelled)"/>
+    <param name="input" value="unlabelled" unless="$(arg labelled)"/>
+  </node>
+
+  <node pkg="dra_mppi_ros" type="predictor_node" name="predictor" output="$(arg output)">
+    <param name="config_file" value="$(arg predictor_config)"/>
+    <param name="config/name" value="$(arg predictor)"/>
+  </node>
+
+  <node pkg="dra_mppi_ros" type="planner_node" name="planner" output="$(arg output)">
+    <remap from="/odom" to="$(arg odom)"/>
+    <remap from="/cmd_vel" to="$(arg cmd_vel)"/>
+    <param name="config_file" value="$(arg planner_config)"/>
+    <param name="config/planner" value="$(arg planner)"/>
+    <param name="reference_topic" value="$(arg reference_topic)"/>
+    <param name="frame_id" value="$(arg frame_id)"/>
+  </node>
+
+  <node pkg="rviz" type="rviz" name="rviz" if="$(arg rviz)" args="-d $(find dra_mppi_ros)/rviz/dra_mppi.rviz"/>
+</launch>

@@ -1,0 +1,126 @@
+"""Node parameters from rosparam, validated at start-up against the node's and the core's schemas.
+
+Every node reads its private namespace (``~``) once, at start-up:
+
+- node-level keys, declared by the node's own :class:`~dra_mppi_ros.configuration.Schema`
+  (rates, timeouts, frames, topics);
+- ``config_file``: the core YAML (``config/<node>.yaml``; empty: the package's default file);
+- ``config``: a mapping of overrides merged over that file (what ``<rosparam ns="config">`` or
+  ``<param name="config/...">`` in a launch file sets).
+
+The merged core config is validated by the core schema. An unknown or ill-typed key raises
+:class:`~dra_mppi_ros.configuration.ConfigError` naming it; :func:`run_node` turns that into a fatal
+log line and exit status 2.
+
+Why not ``<rosparam file="config/planner.yaml" command="load">`` alone: the ROS 1 parameter server
+cannot hold ``null`` (XML-RPC has no None; roslaunch aborts with "cannot marshal None"), and the
+core files use ``null`` for "not set" (e.g. ``estimator: null``). Overrides through rosparam
+therefore cannot set a value to null; edit the file (or point ``config_file`` at another) for that.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import sys
+import traceback
+from typing import Any, Callable, Dict, Mapping, Optional
+
+import rospy
+from std_msgs.msg import String
+
+from dra_mppi_ros.configuration import ConfigError, Schema, load_yaml
+from dra_mppi_ros.simulation.scenario import Scenario
+
+#: Exit status of a node stopped by a configuration error.
+CONFIG_ERROR_EXIT = 2
+
+
+def deep_merge(base: Mapping[str, Any], overrides: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
+    """Deep copy of ``base`` with ``overrides`` merged in (nested mappings key by key)."""
+    out = copy.deepcopy(dict(base))
+    for key, value in (overrides or {}).items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def package_config_file(name: str) -> str:
+    """``<package>/config/<name>``: from rospkg when the package is on ROS_PACKAGE_PATH, else the source tree."""
+    try:
+        import rospkg
+
+        root = rospkg.RosPack().get_path("dra_mppi_ros")
+    except Exception:  # rospkg missing or the package not on the path: the source checkout
+        root = os.path.normpath(os.path.join(os.path.dirname(os.path.realpath(__file__)), "..", "..", ".."))
+    return os.path.join(root, "config", name)
+
+
+def private_parameters() -> Dict[str, Any]:
+    """The node's private namespace as a dict (``{}`` when empty)."""
+    values = rospy.get_param("~", {})
+    return dict(values) if isinstance(values, Mapping) else {}
+
+
+def node_parameters(schema: Schema, values: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+    """Validate the private parameters (or ``values``) against ``schema``; errors name the node and key."""
+    values = private_parameters() if values is None else values
+    return schema.validate(values, source="%s parameters" % rospy.get_name())
+
+
+def core_config(params: Mapping[str, Any], validate: Callable[[Mapping[str, Any]], Dict[str, Any]],
+                default_file: str, *overrides: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
+    """Load ``params['config_file']`` (default ``config/<default_file>``), merge ``overrides`` then
+    ``params['config']``, and ``validate`` the result. Errors name the file and the key."""
+    path = params.get("config_file") or package_config_file(default_file)
+    data = load_yaml(path)
+    for layer in overrides + (params.get("config") or {},):
+        data = deep_merge(data, layer)
+    try:
+        return validate(data)
+    except ConfigError as exc:
+        raise ConfigError("%s (with ~config overrides %s): %s" % (path, dict(params.get("config") or {}), exc)) \
+            from None
+
+
+def wait_for_scenario(timeout: float, topic: str = "/scenario") -> Scenario:
+    """The latched scenario (YAML on ``topic``), waiting up to ``timeout`` wall seconds."""
+    try:
+        msg = rospy.wait_for_message(topic, String, timeout=timeout)
+    except rospy.ROSException:
+        raise ConfigError("no scenario on %s within %.0f s (is the simulator running?)" % (topic, timeout)) from None
+    return Scenario.from_yaml_text(msg.data, source=topic)
+
+
+def use_sim_time() -> bool:
+    return bool(rospy.get_param("/use_sim_time", False))
+
+
+def run_node(name: str, build: Callable[[], Any], spin: Optional[Callable[[Any], None]] = None) -> None:
+    """``rospy.init_node(name)``, ``node = build()``, then spin (or ``spin(node)``).
+
+    A :class:`ConfigError` while building stops the node with a fatal log line naming the key and exit
+    status :data:`CONFIG_ERROR_EXIT`; any other start-up error exits with status 1 and its traceback.
+    """
+    rospy.init_node(name)
+    try:
+        node = build()
+    except ConfigError as exc:
+        message = "%s: configuration error: %s" % (rospy.get_name(), exc)
+        rospy.logfatal(message)
+        sys.stderr.write(message + "\n")
+        sys.stderr.flush()
+        raise SystemExit(CONFIG_ERROR_EXIT) from None
+    except Exception as exc:  # start-up failure: report and exit non-zero
+        if rospy.is_shutdown():
+            return
+        message = "%s: failed to start: %s\n%s" % (rospy.get_name(), exc, traceback.format_exc())
+        rospy.logfatal(message)
+        sys.stderr.write(message + "\n")
+        raise SystemExit(1) from None
+    if spin is not None:
+        spin(node)
+    else:
+        rospy.spin()

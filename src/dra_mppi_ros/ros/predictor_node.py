@@ -1,0 +1,90 @@
+"""Predictor node: ``/pedestrians/tracked`` -> ``/pedestrians/predictions`` at ``rate`` Hz (default 5).
+
+Every period the latest tracked snapshot is forecast by the configured predictor (``config/name``:
+``constant_velocity`` or ``markov_chain``); the prediction is stamped with the snapshot's stamp, so
+when tracking stops the planner sees the predictions age. With ``use_scenario`` the predictor name and
+``perception.predictor_overrides`` come from the latched ``/scenario`` (launch overrides still win).
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any, Dict, Optional
+
+import rospy
+
+from dra_mppi_ros.configuration import Field, Schema
+from dra_mppi_ros.msg import AgentArray, PredictionArray
+from dra_mppi_ros.prediction import PREDICTOR_SCHEMA, make_predictor
+from dra_mppi_ros.ros import conversions
+from dra_mppi_ros.ros.params import core_config, deep_merge, node_parameters, run_node, wait_for_scenario
+from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.types import AgentSnapshot
+
+PREDICTOR_NODE_SCHEMA = Schema(
+    {
+        "config_file": Field("str", "", "predictor YAML (empty: the package's config/predictor.yaml)"),
+        "config": Field("dict", {}, "overrides merged over config_file (e.g. name: markov_chain)"),
+        "rate": Field("float", 5.0, "prediction rate (Hz)", minimum=0.1),
+        "use_scenario": Field("bool", False, "take the predictor name and overrides from the latched /scenario"),
+        "scenario_timeout": Field("float", 60.0, "wall seconds to wait for /scenario", minimum=0.0),
+    }
+)
+
+
+def scenario_predictor_overrides(scenario: Scenario) -> Dict[str, Any]:
+    """What a scenario says about prediction: the predictor's name, the Markov chain's diagonal sign
+    (it must match the simulated crowd's) and ``perception.predictor_overrides``."""
+    perception, peds = scenario.data["perception"], scenario.data["pedestrians"]
+    overrides: Dict[str, Any] = {"name": perception["predictor"],
+                                 "markov_chain": {"diagonal_y_sign": peds.get("diagonal_y_sign", 1)}}
+    return deep_merge(overrides, perception.get("predictor_overrides") or {})
+
+
+class PredictorNode:
+    """Forecasts the latest tracked snapshot every ``1 / rate`` seconds (ROS time)."""
+
+    def __init__(self, params: Dict[str, Any], config: Dict[str, Any]):
+        self.params = params
+        self.predictor = make_predictor(config)
+        self.lock = threading.Lock()
+        self.snapshot: Optional[AgentSnapshot] = None
+        self.pub = rospy.Publisher("/pedestrians/predictions", PredictionArray, queue_size=10)
+        self.sub = rospy.Subscriber("/pedestrians/tracked", AgentArray, self._tracked, queue_size=10)
+        self.timer = rospy.Timer(rospy.Duration(1.0 / params["rate"]), self._tick)
+        rospy.loginfo("%s: %s predictor, %d steps of %.2f s, %.1f Hz", rospy.get_name(), self.predictor.name,
+                      self.predictor.horizon, self.predictor.dt, params["rate"])
+
+    @classmethod
+    def from_parameters(cls) -> PredictorNode:
+        params = node_parameters(PREDICTOR_NODE_SCHEMA)
+        scenario_layer = None
+        if params["use_scenario"]:
+            scenario_layer = scenario_predictor_overrides(wait_for_scenario(params["scenario_timeout"]))
+        config = core_config(params, lambda data: PREDICTOR_SCHEMA.validate(data, where="predictor"),
+                             "predictor.yaml", scenario_layer)
+        return cls(params, config)
+
+    def _tracked(self, msg: AgentArray) -> None:
+        try:
+            snapshot = conversions.agent_array_to_snapshot(msg)
+        except ValueError as exc:
+            rospy.logwarn_throttle(5.0, "%s: dropped a tracked message: %s" % (rospy.get_name(), exc))
+            return
+        with self.lock:
+            self.snapshot = snapshot
+
+    def _tick(self, _event) -> None:
+        with self.lock:
+            snapshot = self.snapshot
+        if snapshot is None:
+            return
+        try:
+            prediction = self.predictor.predict(snapshot)
+            self.pub.publish(conversions.prediction_array(prediction))
+        except Exception as exc:  # a bad snapshot must not stop the node
+            rospy.logerr_throttle(5.0, "%s: prediction failed: %s" % (rospy.get_name(), exc))
+
+
+def main() -> None:
+    run_node("predictor", PredictorNode.from_parameters)
