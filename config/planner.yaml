@@ -1,0 +1,76 @@
+# DRA-MPPI planner (validated by dra_mppi_ros.planning.config.PLANNER_SCHEMA; unknown keys are errors).
+# Paper values: K=400, T=20, dt=0.2 s, N_mc=20000, sigma=0.05, v_ref=2 m/s, eta in [5, 10].
+# The cost weights are this implementation's (the paper gives none): a risk violation (risk_hard per
+# step) outweighs any tracking/speed/rotation cost a rollout can collect; risk_soft keeps CP low even
+# below sigma; tracking is soft enough to leave the centreline by ~2 m to pass a pedestrian.
+planner: dra_mppi          # dra_mppi | vanilla_mppi (the paper's baseline: mean predictions, distance cost)
+estimator: null            # one of dra_mppi_ros.risk.METHODS; null: the risk package's DEFAULT_METHOD
+device: auto               # auto (cuda when present) | cpu | cuda | cuda:N
+dtype: float32
+threads: null              # torch.set_num_threads at construction; null leaves torch's setting
+seed: 0                    # Halton set and Monte Carlo points
+num_samples: 400           # K, including the braking sample and the warm start
+horizon: 20                # T
+dt: 0.2                    # s
+n_mc: 20000                # Monte Carlo points per step (monte_carlo estimator)
+risk_threshold: 0.05       # sigma
+top_samples: 30            # best rollouts returned for visualisation
+
+robot:
+  radius: 0.3              # m, added to each pedestrian's radius
+  v_min: 0.0               # m/s (no reversing)
+  v_max: 2.5               # m/s
+  omega_max: 2.0           # rad/s
+  a_min: -3.0              # m/s^2, braking
+  a_max: 3.0               # m/s^2
+  alpha_max: 4.0           # rad/s^2
+
+sampling:
+  noise_std: [1.0, 1.0]    # [a m/s^2, alpha rad/s^2]
+  knot_every: 2            # spline knot every 2 steps (mppi_torch halton-spline)
+  spline_degree: 3
+  shift_each_step: true    # seeded Cranley-Patterson shift of the Halton set every step (false: reuse, paper)
+  brake_sample: true       # one sample braking to zero velocity (paper)
+  warm_start_sample: true  # the shifted previous plan itself, without noise
+
+mppi:
+  beta_init: 5.0
+  beta_min: 0.001
+  beta_max: 100000.0
+  eta_min: 5.0             # paper
+  eta_max: 10.0            # paper
+  beta_decrease: 0.9       # beta *= 0.9 while eta > eta_max
+  beta_increase: 1.2       # beta *= 1.2 while eta < eta_min
+  beta_updates_per_step: 5 # 1: the paper's single update per iteration
+
+cost:
+  v_ref: 2.0               # m/s (paper)
+  progress: 4.0            # per metre of progress along the path over the horizon (negative cost)
+  lateral: 1.0             # per m^2 of lateral deviation, per step
+  speed: 2.0               # per m/s of |v - v_ref|, per step
+  rotation: 0.5            # per rad/s of |omega|, per step
+  risk_soft: 200.0         # omega_soft, times CP, per step
+  risk_hard: 1000.0        # omega_hard, per step with CP > sigma
+  wall_hard: 1000.0        # per step inside the wall margin
+  wall_soft: 500.0         # per metre inside the wall margin, per step
+  goal_decel: 1.0          # v_ref capped at sqrt(2 * goal_decel * remaining) near the goal, m/s^2
+  collision: 1000.0        # vanilla_mppi: per step overlapping a mean predicted pedestrian
+  proximity: 200.0         # vanilla_mppi: per m^2 of (margin - clearance) inside the margin, per step
+  proximity_margin: 0.5    # vanilla_mppi: m
+
+boundary:                  # static walls (the simulator sets the corridor from the scenario)
+  y_min: null
+  y_max: null
+  segments: []             # [[x0, y0, x1, y1], ...]
+  margin: null             # m; null: the robot radius
+
+reference:
+  path: []                 # [[x, y], ...]; empty: set at run time (set_reference_path)
+  goal: null               # [x, y]; null: the last path point
+  goal_tolerance: 0.5      # m of path left
+
+agents:
+  max_prediction_age: 1.0  # s; brake when the prediction is older; null: never
+  relevance_margin: 3.0    # m beyond the robot's reach (v_max * T * dt) where agents are ignored
+  covariance_floor: 1.0e-6 # m^2 added to covariance diagonals
+  vanilla_prediction: mean # vanilla_mppi: mean (mixture mean) | modes (every mode with weight > 0)

@@ -1,0 +1,166 @@
+"""Predictions as the planner uses them: sanitised, aligned to the planning steps, on the torch device.
+
+A :class:`~dra_mppi_ros.types.MixturePrediction` made at ``stamp`` gives step ``i`` at
+``stamp + (i + 1) * prediction.dt``; the planner needs positions at ``now + t * dt`` for
+``t = 1 .. T``. Means are interpolated linearly in time (extrapolated linearly beyond either end:
+constant velocity), covariances interpolated and held at the ends. Agents with any non-finite value,
+non-positive total weight or a non-positive-definite covariance are dropped and counted; agents that
+cannot come near any rollout within the horizon are ignored (counted separately).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+import torch
+
+from dra_mppi_ros.types import MixturePrediction
+
+
+@dataclass
+class PlanningAgents:
+    """Agents aligned to the planner's steps.
+
+    - ``means`` [N, M, T, 2], ``covariances`` [N, M, T, 2, 2], ``weights`` [N, M] (rows sum to 1) torch
+    - ``radii`` [N] torch: robot radius + agent radius (the collision distance) [m]
+    - ``ids`` [N] numpy; ``dropped``: agents removed for invalid values; ``ignored``: agents out of reach
+    - ``age``: ``now - prediction.stamp`` [s], negative when there was no prediction
+    """
+
+    means: torch.Tensor
+    covariances: torch.Tensor
+    weights: torch.Tensor
+    radii: torch.Tensor
+    ids: np.ndarray
+    dropped: int = 0
+    ignored: int = 0
+    age: float = -1.0
+
+    @property
+    def num_agents(self) -> int:
+        return int(self.means.shape[0])
+
+
+def empty_agents(horizon: int, device: torch.device, dtype: torch.dtype, dropped: int = 0, ignored: int = 0,
+                 age: float = -1.0) -> PlanningAgents:
+    """No agents (N = 0, M = 1)."""
+    return PlanningAgents(
+        means=torch.zeros((0, 1, horizon, 2), dtype=dtype, device=device),
+        covariances=torch.zeros((0, 1, horizon, 2, 2), dtype=dtype, device=device),
+        weights=torch.zeros((0, 1), dtype=dtype, device=device),
+        radii=torch.zeros(0, dtype=dtype, device=device),
+        ids=np.zeros(0, dtype=np.int64),
+        dropped=dropped,
+        ignored=ignored,
+        age=age,
+    )
+
+
+def valid_agent_mask(prediction: MixturePrediction, covariance_floor: float = 0.0) -> np.ndarray:
+    """[N_o] bool: finite means/covariances/weights/radius, weights >= 0 summing > 0, PD covariances."""
+    n = prediction.num_agents
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    means = prediction.means.reshape(n, -1)
+    covs = prediction.covariances
+    ok = np.isfinite(means).all(axis=1)
+    ok &= np.isfinite(covs.reshape(n, -1)).all(axis=1)
+    ok &= np.isfinite(prediction.weights).all(axis=1) & np.isfinite(prediction.radii) & (prediction.radii >= 0)
+    weights = np.where(np.isfinite(prediction.weights), prediction.weights, -1.0)
+    ok &= (weights >= 0).all(axis=1) & (weights.sum(axis=1) > 0)
+    with np.errstate(invalid="ignore"):
+        cxx = covs[..., 0, 0] + covariance_floor
+        cyy = covs[..., 1, 1] + covariance_floor
+        cxy = 0.5 * (covs[..., 0, 1] + covs[..., 1, 0])
+        pd = (cxx > 0) & (cxx * cyy - cxy * cxy > 0)
+        # Modes with zero weight (padding) may hold anything finite.
+        pd |= (weights <= 0)[:, :, None]
+    ok &= pd.reshape(n, -1).all(axis=1)
+    return ok
+
+
+def _time_indices(now: float, stamp: float, pred_dt: float, dt: float, horizon: int):
+    """Fractional prediction index of each planning step t = 1..T: f = (now + t dt - stamp) / pred_dt - 1."""
+    times = now + dt * np.arange(1, horizon + 1, dtype=float)
+    return (times - stamp) / pred_dt - 1.0
+
+
+def align_prediction(prediction: MixturePrediction, now: float, dt: float, horizon: int):
+    """Means [N, M, T, 2] and covariances [N, M, T, 2, 2] (numpy) at ``now + t * dt``, t = 1..T."""
+    steps = prediction.horizon
+    frac = _time_indices(now, prediction.stamp, prediction.dt, dt, horizon)
+    exact = np.allclose(frac, np.round(frac), atol=1e-6) and frac[0] > -1e-6 and frac[-1] < steps - 1 + 1e-6
+    if exact:
+        idx = np.round(frac).astype(int)
+        return prediction.means[:, :, idx], prediction.covariances[:, :, idx]
+    if steps == 1:
+        return (
+            np.repeat(prediction.means, horizon, axis=2),
+            np.repeat(prediction.covariances, horizon, axis=2),
+        )
+    lower = np.clip(np.floor(frac).astype(int), 0, steps - 2)
+    alpha = frac - lower  # may leave [0, 1]: linear extrapolation of the means
+    m0, m1 = prediction.means[:, :, lower], prediction.means[:, :, lower + 1]
+    means = m0 + (m1 - m0) * alpha[None, None, :, None]
+    alpha_c = np.clip(alpha, 0.0, 1.0)[None, None, :, None, None]
+    c0, c1 = prediction.covariances[:, :, lower], prediction.covariances[:, :, lower + 1]
+    return means, c0 + (c1 - c0) * alpha_c
+
+
+def prepare_agents(
+    prediction: Optional[MixturePrediction],
+    now: float,
+    dt: float,
+    horizon: int,
+    robot_xy: Sequence[float],
+    robot_radius: float,
+    reach: float,
+    covariance_floor: float,
+    device: torch.device,
+    dtype: torch.dtype,
+) -> PlanningAgents:
+    """Sanitise, align and move a prediction to ``device``.
+
+    ``reach`` [m]: how far the robot can get within the horizon plus a margin; agents whose every mode
+    stays farther than ``reach + radius + 4 std`` from ``robot_xy`` are ignored.
+    """
+    if prediction is None:
+        return empty_agents(horizon, device, dtype)
+    age = float(now - prediction.stamp)
+    if prediction.num_agents == 0:
+        return empty_agents(horizon, device, dtype, age=age)
+    if not (np.isfinite(prediction.dt) and prediction.dt > 0 and np.isfinite(prediction.stamp)):
+        return empty_agents(horizon, device, dtype, dropped=prediction.num_agents, age=age)
+    valid = valid_agent_mask(prediction, covariance_floor)
+    dropped = int((~valid).sum())
+    if not valid.any():
+        return empty_agents(horizon, device, dtype, dropped=dropped, age=age)
+    pred = prediction.select(valid) if dropped else prediction
+    means, covs = align_prediction(pred, now, dt, horizon)
+    weights = np.where(pred.weights > 0, pred.weights, 0.0)
+    weights = weights / weights.sum(axis=1, keepdims=True)
+    covs = 0.5 * (covs + np.swapaxes(covs, -1, -2))
+    covs = covs + covariance_floor * np.eye(2)
+    radii = pred.radii + robot_radius
+    # Reachability: closest approach of any weighted mode to the robot's current position.
+    dist = np.linalg.norm(means - np.asarray(robot_xy, dtype=float).reshape(2), axis=-1)  # [N, M, T]
+    spread = 4.0 * np.sqrt(np.maximum(covs[..., 0, 0], covs[..., 1, 1]) + np.abs(covs[..., 0, 1]))
+    clearance = np.where(weights[:, :, None] > 0, dist - spread, np.inf).min(axis=(1, 2))
+    near = clearance <= reach + radii
+    ignored = int((~near).sum())
+    if not near.any():
+        return empty_agents(horizon, device, dtype, dropped=dropped, ignored=ignored, age=age)
+    if ignored:
+        means, covs, weights, radii = means[near], covs[near], weights[near], radii[near]
+    return PlanningAgents(
+        means=torch.as_tensor(means, dtype=dtype, device=device),
+        covariances=torch.as_tensor(covs, dtype=dtype, device=device),
+        weights=torch.as_tensor(weights, dtype=dtype, device=device),
+        radii=torch.as_tensor(radii, dtype=dtype, device=device),
+        ids=pred.ids[near],
+        dropped=dropped,
+        ignored=ignored,
+        age=age,
+    )

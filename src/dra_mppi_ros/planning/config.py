@@ -1,0 +1,192 @@
+"""Planner configuration: :data:`PLANNER_SCHEMA` (kept in sync with ``config/planner.yaml``).
+
+Values from the paper: K = 400 samples, T = 20 steps of dt = 0.2 s, N_mc = 20000, sigma = 0.05,
+v_ref = 2 m/s, eta in [5, 10]. The cost weights are this implementation's (the paper gives none);
+they are chosen so that a risk violation (``risk_hard`` per step) outweighs any tracking, speed or
+rotation cost a rollout can accumulate, the linear risk term (``risk_soft``) keeps the CP low even
+below the threshold, and tracking is soft enough to let the robot leave the centreline by a couple
+of metres to pass a pedestrian.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, Dict, Mapping, Optional
+
+from dra_mppi_ros.configuration import ConfigError, Field, Schema
+from dra_mppi_ros.dynamics import UNICYCLE_SCHEMA
+
+ROBOT_SCHEMA = Schema(
+    dict(
+        {"radius": Field("float", 0.3, "robot collision radius [m] (added to each agent's radius)", minimum=0.0)},
+        **UNICYCLE_SCHEMA.fields,
+    ),
+    doc="Robot footprint and second-order unicycle bounds.",
+)
+
+SAMPLING_SCHEMA = Schema(
+    {
+        "noise_std": Field(
+            "list", [1.0, 1.0], "std of the control noise [a m/s^2, alpha rad/s^2]", item="float", length=2, minimum=0.0
+        ),
+        "knot_every": Field("int", 2, "one spline knot every this many steps (paper/mppi_torch: 2)", minimum=1),
+        "spline_degree": Field("int", 3, "degree of the interpolating spline through the knots", minimum=1, maximum=5),
+        "shift_each_step": Field(
+            "bool", True, "re-randomise the Halton set each step by a seeded random shift (false: reuse, as the paper)"
+        ),
+        "brake_sample": Field("bool", True, "include the sample that brakes to zero velocity (paper: yes)"),
+        "warm_start_sample": Field("bool", True, "include the previous plan itself, without noise"),
+    },
+    doc="Halton-spline control noise.",
+)
+
+MPPI_SCHEMA = Schema(
+    {
+        "beta_init": Field("float", 5.0, "initial temperature beta [cost units]", minimum=1e-9),
+        "beta_min": Field("float", 1e-3, "lower bound of beta", minimum=1e-12),
+        "beta_max": Field("float", 1e5, "upper bound of beta", minimum=1e-9),
+        "eta_min": Field("float", 5.0, "beta grows (x beta_increase) while eta < eta_min (paper: 5)", minimum=1.0),
+        "eta_max": Field("float", 10.0, "beta shrinks (x beta_decrease) while eta > eta_max (paper: 10)", minimum=1.0),
+        "beta_decrease": Field("float", 0.9, "factor applied to beta when eta > eta_max", minimum=0.01, maximum=1.0),
+        "beta_increase": Field("float", 1.2, "factor applied to beta when eta < eta_min", minimum=1.0),
+        "beta_updates_per_step": Field(
+            "int", 5, "beta updates per control step on the current costs (1: once per step, as the paper)", minimum=1
+        ),
+    },
+    doc="Importance weights and the online temperature update.",
+)
+
+COST_SCHEMA = Schema(
+    {
+        "v_ref": Field("float", 2.0, "reference speed [m/s] (paper: 2)", minimum=0.0),
+        "progress": Field("float", 4.0, "weight of the negative progress along the path at the last step [1/m]",
+                          minimum=0.0),
+        "lateral": Field("float", 1.0, "weight of the squared lateral deviation from the path, per step [1/m^2]",
+                         minimum=0.0),
+        "speed": Field("float", 2.0, "weight of |v - v_ref| per step [s/m]", minimum=0.0),
+        "rotation": Field("float", 0.5, "weight of |omega| per step [s/rad]", minimum=0.0),
+        "risk_soft": Field("float", 200.0, "weight of the collision probability per step (omega_soft)", minimum=0.0),
+        "risk_hard": Field("float", 1000.0, "cost per step with CP above the threshold (omega_hard)", minimum=0.0),
+        "wall_hard": Field("float", 1000.0, "cost per step closer to a wall than the margin", minimum=0.0),
+        "wall_soft": Field("float", 500.0, "cost per metre of wall-margin violation per step", minimum=0.0),
+        "goal_decel": Field("float", 1.0, "v_ref is capped at sqrt(2 * goal_decel * remaining path) [m/s^2]",
+                            minimum=0.0),
+        "collision": Field("float", 1000.0, "vanilla_mppi: cost per step overlapping a mean predicted agent",
+                           minimum=0.0),
+        "proximity": Field("float", 200.0, "vanilla_mppi: weight of (margin - clearance)^2 inside the margin [1/m^2]",
+                           minimum=0.0),
+        "proximity_margin": Field("float", 0.5, "vanilla_mppi: clearance below which proximity is penalised [m]",
+                                  minimum=0.0),
+    },
+    doc="Cost weights (paper eq. cost): tracking, speed, rotation, risk, walls; vanilla collision terms.",
+)
+
+BOUNDARY_SCHEMA = Schema(
+    {
+        "y_min": Field("float", None, "lower corridor wall [m] (null: none)", nullable=True),
+        "y_max": Field("float", None, "upper corridor wall [m] (null: none)", nullable=True),
+        "segments": Field("list", [], "extra wall segments, each [x0, y0, x1, y1] [m]", item="any"),
+        "margin": Field("float", None, "clearance kept from walls [m] (null: the robot radius)", nullable=True,
+                        minimum=0.0),
+    },
+    doc="Static walls.",
+)
+
+REFERENCE_SCHEMA = Schema(
+    {
+        "path": Field("list", [], "reference polyline [[x, y], ...] [m] (empty: set at run time)", item="any"),
+        "goal": Field("list", None, "goal [x, y] [m] (null: the path's last point)", item="float", length=2,
+                      nullable=True),
+        "goal_tolerance": Field("float", 0.5, "goal reached within this remaining path length [m]", minimum=0.0),
+    },
+    doc="Reference path and goal.",
+)
+
+AGENTS_SCHEMA = Schema(
+    {
+        "max_prediction_age": Field(
+            "float", 1.0, "brake when the prediction is older than this [s] (null: never)", nullable=True, minimum=0.0
+        ),
+        "relevance_margin": Field(
+            "float", 3.0, "ignore agents farther than the robot's reach plus this (+4 std) over the horizon [m]",
+            minimum=0.0,
+        ),
+        "covariance_floor": Field("float", 1e-6, "added to covariance diagonals for conditioning [m^2]", minimum=0.0),
+        "vanilla_prediction": Field(
+            "str", "mean", "vanilla_mppi: agent positions used (mean: mixture mean; modes: every mode with weight > 0)",
+            choices=("mean", "modes"),
+        ),
+    },
+    doc="How predictions enter the planner.",
+)
+
+PLANNER_SCHEMA = Schema(
+    {
+        "planner": Field("str", "dra_mppi", "planner variant", choices=("dra_mppi", "vanilla_mppi")),
+        "estimator": Field("str", None, "risk estimator (dra_mppi.risk.METHODS; null: the risk package default)",
+                           nullable=True),
+        "device": Field("str", "auto", "torch device: auto (cuda when present), cpu, cuda, cuda:N"),
+        "dtype": Field("str", "float32", "torch dtype", choices=("float32", "float64")),
+        "threads": Field("int", None, "torch.set_num_threads at construction (null: leave as is)", nullable=True,
+                         minimum=1),
+        "seed": Field("int", 0, "seed of the Halton set and of the Monte Carlo estimator", minimum=0),
+        "num_samples": Field("int", 400, "K rollouts per step, brake and warm-start samples included (paper: 400)",
+                             minimum=3),
+        "horizon": Field("int", 20, "T steps (paper: 20)", minimum=2),
+        "dt": Field("float", 0.2, "step length [s] (paper: 0.2)", minimum=1e-3),
+        "n_mc": Field("int", 20000, "Monte Carlo points per step for monte_carlo (paper: 20000)", minimum=1),
+        "risk_threshold": Field("float", 0.05, "CP threshold sigma (paper: 0.05)", minimum=0.0, maximum=1.0),
+        "top_samples": Field("int", 30, "best rollouts returned for visualisation (paper: 30)", minimum=0),
+        "robot": ROBOT_SCHEMA,
+        "sampling": SAMPLING_SCHEMA,
+        "mppi": MPPI_SCHEMA,
+        "cost": COST_SCHEMA,
+        "boundary": BOUNDARY_SCHEMA,
+        "reference": REFERENCE_SCHEMA,
+        "agents": AGENTS_SCHEMA,
+    },
+    doc="DRA-MPPI / vanilla MPPI planner.",
+)
+
+
+def merge_config(base: Mapping[str, Any], overrides: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
+    """Deep copy of ``base`` with ``overrides`` merged in (nested mappings merged key by key)."""
+    out = copy.deepcopy(dict(base))
+    for key, value in (overrides or {}).items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge_config(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def validate_planner_config(config: Optional[Mapping[str, Any]], source: str = "") -> Dict[str, Any]:
+    """Validate against :data:`PLANNER_SCHEMA`, then the cross-field rules; defaults filled in."""
+    values = PLANNER_SCHEMA.validate(config or {}, source=source)
+    prefix = (source + ": ") if source else ""
+    mppi = values["mppi"]
+    if mppi["eta_min"] > mppi["eta_max"]:
+        raise ConfigError("%smppi.eta_min (%r) exceeds mppi.eta_max (%r)" % (prefix, mppi["eta_min"], mppi["eta_max"]))
+    if mppi["beta_min"] > mppi["beta_max"]:
+        raise ConfigError("%smppi.beta_min exceeds mppi.beta_max" % prefix)
+    if mppi["eta_max"] > values["num_samples"]:
+        raise ConfigError("%smppi.eta_max (%r) exceeds num_samples" % (prefix, mppi["eta_max"]))
+    if values["top_samples"] > values["num_samples"]:
+        raise ConfigError("%stop_samples exceeds num_samples" % prefix)
+    bound = values["boundary"]
+    if bound["y_min"] is not None and bound["y_max"] is not None and bound["y_min"] >= bound["y_max"]:
+        raise ConfigError("%sboundary.y_min must be below boundary.y_max" % prefix)
+    for i, seg in enumerate(bound["segments"]):
+        if not isinstance(seg, (list, tuple)) or len(seg) != 4 or not all(_is_number(v) for v in seg):
+            raise ConfigError("%sboundary.segments[%d]: expected [x0, y0, x1, y1], got %r" % (prefix, i, seg))
+    for i, point in enumerate(values["reference"]["path"]):
+        if not isinstance(point, (list, tuple)) or len(point) != 2 or not all(_is_number(v) for v in point):
+            raise ConfigError("%sreference.path[%d]: expected [x, y], got %r" % (prefix, i, point))
+    device = values["device"]
+    if device not in ("auto", "cpu", "cuda") and not device.startswith("cuda:"):
+        raise ConfigError("%sdevice: expected auto, cpu, cuda or cuda:N, got %r" % (prefix, device))
+    return values
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)

@@ -1,0 +1,428 @@
+"""MPPI planners: DRA-MPPI (risk-aware, paper Algorithm 1) and the vanilla MPPI baseline.
+
+One :meth:`MppiPlanner.plan` call per control period:
+
+1. ``V_k = clip(U_init + E_k)`` for the ``K - 2`` Halton-spline noise sequences ``E_k``, plus the sample
+   that brakes to zero velocity and the warm start ``U_init`` itself (no noise);
+2. roll all K out through the second-order unicycle (the realised accelerations replace ``V_k``, so the
+   average below only mixes feasible sequences);
+3. ``S_k`` = tracking + speed + rotation + walls + the agent term: ``risk`` for DRA-MPPI (the joint
+   collision probability of every rollout step from :mod:`dra_mppi_ros.risk`), a distance penalty
+   around the mean predicted positions for vanilla MPPI;
+4. importance weights with the online temperature, ``U* = sum_k w_k V_k``, the plan rolled out and, for
+   DRA-MPPI, its CP evaluated once more; the shifted ``U*`` is the next warm start;
+5. the command is the velocity set-point ``(v, omega)`` of the plan after one step.
+
+Everything is batched over K on one torch device; only the rollout loops over T.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any, Callable, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import torch
+
+from dra_mppi_ros.configuration import ConfigError, load_yaml
+from dra_mppi_ros.dynamics import UnicycleLimits, UnicycleModel
+from dra_mppi_ros.planning.agents import PlanningAgents, empty_agents, prepare_agents
+from dra_mppi_ros.planning.config import merge_config, validate_planner_config
+from dra_mppi_ros.planning.costs import (
+    Walls,
+    clearance_to_agents,
+    proximity_cost,
+    reference_speed,
+    risk_cost,
+    rotation_cost,
+    speed_cost,
+    tracking_cost,
+    wall_cost,
+)
+from dra_mppi_ros.planning.mppi import TemperatureAdapter, sanitize_costs, shift_controls, weighted_controls
+from dra_mppi_ros.planning.reference import ReferencePath
+from dra_mppi_ros.planning.result import (
+    STATUS_BRAKING,
+    STATUS_ERROR,
+    STATUS_GOAL_REACHED,
+    STATUS_OK,
+    PlanDiagnostics,
+    PlanResult,
+)
+from dra_mppi_ros.sampling import HaltonSplineNoise
+from dra_mppi_ros.types import STATE_OMEGA, STATE_V, MixturePrediction
+
+#: ``estimator_factory(method, device=, dtype=, n_mc=, seed=)`` -> callable
+#: ``(positions [K, T, 2], means, covariances, weights, radius) -> cp [K, T]`` (see dra_mppi_ros.risk).
+EstimatorFactory = Callable[..., Callable[..., torch.Tensor]]
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` -> CUDA when available, else CPU; otherwise ``torch.device(name)`` (must be available)."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device: %r requested but CUDA is not available" % name)
+    return device
+
+
+class MppiPlanner:
+    """Shared MPPI machinery; subclasses add the agent cost term. Build one with :func:`make_planner`.
+
+    ``config``: a mapping validated against :data:`~dra_mppi_ros.planning.config.PLANNER_SCHEMA`
+    (unknown keys raise :class:`ConfigError`; missing keys take defaults).
+    """
+
+    name = "mppi"
+
+    def __init__(self, config: Optional[Mapping[str, Any]] = None) -> None:
+        cfg = validate_planner_config(config)
+        self.config = cfg
+        if cfg["threads"] is not None:
+            torch.set_num_threads(cfg["threads"])
+        self.device = resolve_device(cfg["device"])
+        self.dtype = torch.float32 if cfg["dtype"] == "float32" else torch.float64
+        self.horizon = cfg["horizon"]
+        self.dt = cfg["dt"]
+        self.num_samples = cfg["num_samples"]
+        self.threshold = cfg["risk_threshold"]
+        robot = dict(cfg["robot"])
+        self.robot_radius = robot.pop("radius")
+        self.model = UnicycleModel(UnicycleLimits(**robot))
+        samp = cfg["sampling"]
+        self._use_brake = samp["brake_sample"]
+        self._use_warm = samp["warm_start_sample"]
+        self.num_noise_samples = self.num_samples - int(self._use_brake) - int(self._use_warm)
+        self.noise = HaltonSplineNoise(
+            self.num_noise_samples,
+            self.horizon,
+            samp["noise_std"],
+            knot_every=samp["knot_every"],
+            degree=samp["spline_degree"],
+            seed=cfg["seed"],
+            shift_each_step=samp["shift_each_step"],
+            device=self.device,
+            dtype=self.dtype,
+        )
+        m = cfg["mppi"]
+        self.temperature = TemperatureAdapter(
+            beta=m["beta_init"], eta_min=m["eta_min"], eta_max=m["eta_max"], decrease=m["beta_decrease"],
+            increase=m["beta_increase"], beta_min=m["beta_min"], beta_max=m["beta_max"],
+            updates_per_step=m["beta_updates_per_step"],
+        )
+        self.weights = cfg["cost"]
+        bound = cfg["boundary"]
+        self.set_boundary(bound["y_min"], bound["y_max"], bound["segments"], bound["margin"])
+        ref = cfg["reference"]
+        self.goal_tolerance = ref["goal_tolerance"]
+        self.path: Optional[ReferencePath] = None
+        if ref["path"]:
+            self.set_reference_path(ref["path"], ref["goal"])
+        # Reach of the robot within the horizon: agents beyond it plus a margin cannot matter.
+        self._reach = max(abs(self.model.limits.v_max), abs(self.model.limits.v_min)) * self.horizon * self.dt
+        self._reach += cfg["agents"]["relevance_margin"]
+        self._warm = torch.zeros((self.horizon, 2), dtype=self.dtype, device=self.device)
+        self.steps = 0
+
+    # ------------------------------------------------------------------ set-up
+    @classmethod
+    def from_yaml(cls, path: Union[str, os.PathLike], overrides: Optional[Mapping[str, Any]] = None, **kwargs):
+        """Build from a YAML file (plus ``overrides`` merged in); errors name the file."""
+        data = merge_config(load_yaml(path), overrides)
+        try:
+            validate_planner_config(data)
+        except ConfigError as exc:
+            raise ConfigError("%s: %s" % (os.fspath(path), exc)) from None
+        if cls is MppiPlanner:
+            return make_planner(data, **kwargs)
+        return cls(data, **kwargs)
+
+    @property
+    def estimator_name(self) -> str:
+        return ""
+
+    def set_reference_path(self, points: Sequence[Sequence[float]], goal: Optional[Sequence[float]] = None) -> None:
+        """Reference polyline ``[P, 2]`` (P >= 2) and the goal ``[2]`` on it (default: its last point)."""
+        self.path = ReferencePath(points, goal, device=self.device, dtype=self.dtype)
+
+    def set_boundary(
+        self,
+        y_min: Optional[float] = None,
+        y_max: Optional[float] = None,
+        segments: Sequence[Sequence[float]] = (),
+        margin: Optional[float] = None,
+    ) -> None:
+        """Static walls: corridor lines ``y_min`` / ``y_max`` and segments ``[x0, y0, x1, y1]``; margin [m]."""
+        if y_min is not None and y_max is not None and y_min >= y_max:
+            raise ValueError("set_boundary: y_min (%r) must be below y_max (%r)" % (y_min, y_max))
+        self.walls = Walls(
+            y_min, y_max, segments, self.robot_radius if margin is None else margin, self.device, self.dtype
+        )
+
+    def reset(self) -> None:
+        """Forget the warm start and the temperature; restart the noise from the seed."""
+        self._warm.zero_()
+        self.temperature.reset()
+        self.noise.reset()
+        self.steps = 0
+
+    @property
+    def warm_start(self) -> np.ndarray:
+        """The control sequence [T, 2] the next step starts from (the shifted previous plan)."""
+        return self._warm.detach().cpu().numpy().copy()
+
+    def brake_command(self, state: Sequence[float]) -> np.ndarray:
+        """Velocity set-point [2] after one step of braking towards zero at the largest deceleration."""
+        state = _check_state(state)
+        control = self.model.brake_controls(state, 1, self.dt)[0]
+        return self.model.step(state, control, self.dt)[[STATE_V, STATE_OMEGA]]
+
+    # ------------------------------------------------------------------ agent term (per variant)
+    def _agent_cost(self, positions: torch.Tensor, agents: PlanningAgents):
+        """``(cost [K], over [K] bool)`` of the agent term for rollout positions [K, T, 2]."""
+        zeros = torch.zeros(positions.shape[0], dtype=positions.dtype, device=positions.device)
+        return zeros, torch.zeros(positions.shape[0], dtype=torch.bool, device=positions.device)
+
+    def _plan_cp(self, positions: torch.Tensor, agents: PlanningAgents) -> Optional[np.ndarray]:
+        """Joint CP [T] of the plan's positions [1, T, 2] (None when the variant does not compute one)."""
+        return None
+
+    # ------------------------------------------------------------------ the step
+    def plan(
+        self, state: Sequence[float], prediction: Optional[MixturePrediction] = None, now: float = 0.0
+    ) -> PlanResult:
+        """Plan from ``state`` [5] = [x, y, psi, v, omega] given the agents' ``prediction`` at time ``now`` [s]."""
+        start = time.perf_counter()
+        state = _check_state(state)
+        if self.path is None:
+            return self._stopped(state, STATUS_BRAKING, "no reference path", start, brake=True)
+        remaining = self.path.remaining(state[:2])
+        if remaining <= self.goal_tolerance:
+            return self._stopped(state, STATUS_GOAL_REACHED, "goal reached (%.2f m left)" % remaining, start,
+                                 brake=False)
+        max_age = self.config["agents"]["max_prediction_age"]
+        if prediction is not None and max_age is not None and float(now) - float(prediction.stamp) > max_age:
+            agents = empty_agents(self.horizon, self.device, self.dtype, age=float(now) - float(prediction.stamp))
+            return self._stopped(state, STATUS_BRAKING, "predictions stale (%.2f s old)" % agents.age, start,
+                                 brake=True, agents=agents)
+        if prediction is not None and not isinstance(prediction, MixturePrediction):
+            raise TypeError("plan: prediction must be a MixturePrediction or None, got %s" % type(prediction).__name__)
+        agents = prepare_agents(
+            prediction, float(now), self.dt, self.horizon, state[:2], self.robot_radius, self._reach,
+            self.config["agents"]["covariance_floor"], self.device, self.dtype,
+        )
+        result = self._mppi_step(state, agents, start)
+        result.diagnostics.stamp = float(now)
+        return result
+
+    def _sample_controls(self, state: np.ndarray) -> torch.Tensor:
+        """Sampled control sequences V [K, T, 2]: noise around the warm start, then brake, then warm start."""
+        parts = [self.model.clamp_controls(self._warm.unsqueeze(0) + self.noise.sample())]
+        if self._use_brake:
+            brake = self.model.brake_controls(state, self.horizon, self.dt)
+            parts.append(torch.as_tensor(brake, dtype=self.dtype, device=self.device).unsqueeze(0))
+        if self._use_warm:
+            parts.append(self._warm.unsqueeze(0))
+        return torch.cat(parts, dim=0)
+
+    def _costs(self, states: torch.Tensor, start_s: float, segments: torch.Tensor) -> torch.Tensor:
+        """Every cost term except the agents': tracking, speed, rotation, walls. ``states`` [K, T+1, 5] -> [K]."""
+        w = self.weights
+        positions = states[:, 1:, :2]
+        target = start_s + w["v_ref"] * self.horizon * self.dt
+        cost, remaining = tracking_cost(positions, self.path, start_s, w["progress"], w["lateral"], segments, target)
+        v_ref = reference_speed(remaining, w["v_ref"], w["goal_decel"])
+        cost = cost + speed_cost(states[:, 1:, STATE_V], v_ref, w["speed"])
+        cost = cost + rotation_cost(states[:, 1:, STATE_OMEGA], w["rotation"])
+        return cost + wall_cost(positions, self.walls, w["wall_hard"], w["wall_soft"])
+
+    def _mppi_step(self, state: np.ndarray, agents: PlanningAgents, start: float) -> PlanResult:
+        state_t = torch.as_tensor(state, dtype=self.dtype, device=self.device)
+        controls = self._sample_controls(state)
+        states, applied = self.model.rollout(state_t, controls, self.dt)
+        positions = states[:, 1:, :2].contiguous()
+        start_s, _ = self.path.project_point(state[:2])
+        segments = self.path.segment_window(state[:2], self._reach)
+        costs = self._costs(states, start_s, segments)
+        agent_cost, over = self._agent_cost(positions, agents)
+        costs = sanitize_costs(costs + agent_cost)
+        weights, eta, rho = self.temperature.weights(costs)
+        plan_controls = weighted_controls(weights, applied)
+        plan_states, plan_applied = self.model.rollout(state_t, plan_controls.unsqueeze(0), self.dt)
+        plan_controls = plan_applied[0]
+        cp = self._plan_cp(plan_states[:, 1:, :2].contiguous(), agents)
+        self._warm = shift_controls(plan_controls)
+        self.steps += 1
+        n_top = min(self.config["top_samples"], costs.shape[0])
+        top_costs, top_idx = torch.topk(costs, n_top, largest=False) if n_top else (costs[:0], costs[:0].long())
+        command = plan_states[0, 1, [STATE_V, STATE_OMEGA]].detach().cpu().numpy().astype(float)
+        diag = PlanDiagnostics(
+            planner=self.name, estimator=self.estimator_name, beta=float(self.temperature.beta), eta=eta,
+            min_cost=rho, samples_over_threshold=int(over.sum()), num_samples=int(costs.shape[0]),
+            num_agents=agents.num_agents, dropped_agents=agents.dropped, ignored_agents=agents.ignored,
+            prediction_age=agents.age,
+        )
+        if cp is not None:
+            diag.cp_first = float(cp[0])
+            diag.cp_max = float(cp.max())
+            diag.steps_over_threshold = int((cp > self.threshold).sum())
+        status, reason = STATUS_OK, "ok"
+        best = int(top_idx[0]) if n_top else int(torch.argmin(costs))
+        if self._use_brake and best == self.num_noise_samples:
+            status, reason = STATUS_BRAKING, "the braking sample has the lowest cost"
+        if diag.num_samples and diag.samples_over_threshold == diag.num_samples:
+            reason = "every sample exceeds the risk threshold: plan minimises it"
+        elif diag.steps_over_threshold:
+            reason = "plan exceeds the risk threshold at %d steps" % diag.steps_over_threshold
+        if not np.all(np.isfinite(command)):
+            command = self.brake_command(state)
+            status, reason = STATUS_ERROR, "non-finite plan: braking"
+            self._warm.zero_()
+        diag.status, diag.reason = status, reason
+        diag.compute_time = time.perf_counter() - start
+        return PlanResult(
+            command=command,
+            controls=plan_controls.detach().cpu().numpy().astype(float),
+            states=plan_states[0].detach().cpu().numpy().astype(float),
+            top_states=states[top_idx].detach().cpu().numpy().astype(float),
+            top_costs=top_costs.detach().cpu().numpy().astype(float),
+            diagnostics=diag,
+            cp=cp,
+        )
+
+    def _stopped(self, state: np.ndarray, status: str, reason: str, start: float, brake: bool,
+                 agents: Optional[PlanningAgents] = None) -> PlanResult:
+        """Result that stops the robot: a braking plan; command zero (``brake=False``) or one braking step."""
+        self._warm.zero_()
+        controls = self.model.brake_controls(state, self.horizon, self.dt)
+        states = [state]
+        for control in controls:
+            states.append(self.model.step(states[-1], control, self.dt))
+        states_np = np.stack(states)
+        command = states_np[1, [STATE_V, STATE_OMEGA]].copy() if brake else np.zeros(2)
+        agents = agents or empty_agents(self.horizon, self.device, self.dtype)
+        diag = PlanDiagnostics(
+            planner=self.name, estimator=self.estimator_name, status=status, reason=reason,
+            beta=float(self.temperature.beta), num_agents=0, dropped_agents=agents.dropped,
+            prediction_age=agents.age, compute_time=time.perf_counter() - start,
+        )
+        return PlanResult(
+            command=command, controls=controls, states=states_np, top_states=np.zeros((0, self.horizon + 1, 5)),
+            top_costs=np.zeros(0), diagnostics=diag, cp=None,
+        )
+
+
+class DraMppiPlanner(MppiPlanner):
+    """DRA-MPPI: ``C_risk = sum_t omega_soft P_t + omega_hard 1[P_t > sigma]`` with P from a risk estimator.
+
+    ``estimator_factory`` defaults to :func:`dra_mppi_ros.risk.make_estimator`; two estimators are built at
+    construction (one for the K rollouts, one for the applied plan) so that each keeps its buffers.
+    """
+
+    name = "dra_mppi"
+
+    def __init__(self, config: Optional[Mapping[str, Any]] = None,
+                 estimator_factory: Optional[EstimatorFactory] = None) -> None:
+        super().__init__(config)
+        method = self.config["estimator"]
+        if estimator_factory is None:
+            from dra_mppi_ros import risk
+
+            estimator_factory = risk.make_estimator
+            if method is None:
+                method = risk.DEFAULT_METHOD
+            if method not in risk.METHODS:
+                raise ConfigError(
+                    "estimator: %r is not one of %s" % (method, ", ".join(repr(m) for m in risk.METHODS))
+                )
+        elif method is None:
+            method = "custom"
+        self.method = method
+        kwargs = dict(device=self.device, dtype=self.dtype, n_mc=self.config["n_mc"], seed=self.config["seed"])
+        self.estimator = estimator_factory(method, **kwargs)
+        self.plan_estimator = estimator_factory(method, **kwargs)
+
+    @property
+    def estimator_name(self) -> str:
+        return self.method
+
+    def reset(self) -> None:
+        super().reset()
+        for est in (self.estimator, self.plan_estimator):
+            if hasattr(est, "reset"):
+                est.reset()
+
+    def _cp(self, estimator, positions: torch.Tensor, agents: PlanningAgents) -> torch.Tensor:
+        cp = estimator(positions, agents.means, agents.covariances, agents.weights, agents.radii)
+        cp = torch.as_tensor(cp, dtype=positions.dtype, device=positions.device)
+        return torch.nan_to_num(cp, nan=1.0, posinf=1.0, neginf=0.0).clamp(0.0, 1.0)
+
+    def _agent_cost(self, positions: torch.Tensor, agents: PlanningAgents):
+        if agents.num_agents == 0:
+            return super()._agent_cost(positions, agents)
+        cp = self._cp(self.estimator, positions, agents)
+        w = self.weights
+        return risk_cost(cp, self.threshold, w["risk_soft"], w["risk_hard"]), (cp > self.threshold).any(dim=1)
+
+    def _plan_cp(self, positions: torch.Tensor, agents: PlanningAgents) -> Optional[np.ndarray]:
+        if agents.num_agents == 0:
+            return np.zeros(self.horizon)
+        return self._cp(self.plan_estimator, positions, agents)[0].detach().cpu().numpy().astype(float)
+
+
+class VanillaMppiPlanner(MppiPlanner):
+    """Vanilla MPPI baseline: the agents are their mean predicted positions, avoided by distance only.
+
+    ``agents.vanilla_prediction``: ``mean`` (each agent's mixture mean) or ``modes`` (every mode with
+    positive weight as its own obstacle). Cost per step: ``collision`` when a rollout overlaps an agent
+    (clearance < 0, clearance = distance - robot radius - agent radius) plus
+    ``proximity * (proximity_margin - clearance)^2`` within the margin. No collision probability.
+    """
+
+    name = "vanilla_mppi"
+
+    def __init__(self, config: Optional[Mapping[str, Any]] = None, estimator_factory: Any = None) -> None:
+        super().__init__(config)
+
+    def _centres(self, agents: PlanningAgents) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Obstacle centres [A, T, 2] and collision radii [A]."""
+        if self.config["agents"]["vanilla_prediction"] == "mean":
+            return torch.einsum("nm,nmtd->ntd", agents.weights, agents.means), agents.radii
+        n, m = agents.weights.shape
+        keep = (agents.weights > 0).reshape(-1)
+        centres = agents.means.reshape(n * m, self.horizon, 2)[keep]
+        radii = agents.radii.unsqueeze(1).expand(n, m).reshape(-1)[keep]
+        return centres, radii
+
+    def _agent_cost(self, positions: torch.Tensor, agents: PlanningAgents):
+        if agents.num_agents == 0:
+            return super()._agent_cost(positions, agents)
+        centres, radii = self._centres(agents)
+        clearance = clearance_to_agents(positions, centres, radii)
+        w = self.weights
+        cost = proximity_cost(clearance, w["collision"], w["proximity"], w["proximity_margin"])
+        return cost, (clearance < 0).any(dim=1)
+
+
+PLANNERS = {"dra_mppi": DraMppiPlanner, "vanilla_mppi": VanillaMppiPlanner}
+
+
+def make_planner(config: Optional[Mapping[str, Any]] = None, estimator_factory: Optional[EstimatorFactory] = None,
+                 ) -> MppiPlanner:
+    """The planner variant named by ``config['planner']`` (``dra_mppi`` or ``vanilla_mppi``)."""
+    cfg = validate_planner_config(config)
+    return PLANNERS[cfg["planner"]](cfg, estimator_factory=estimator_factory)
+
+
+def _check_state(state: Sequence[float]) -> np.ndarray:
+    try:
+        arr = np.asarray(state, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError("robot state must be 5 numbers [x, y, psi, v, omega], got %r" % (state,)) from None
+    if arr.shape != (5,):
+        raise ValueError("robot state must be [x, y, psi, v, omega] (5 values), got %d values" % arr.size)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("robot state must be finite, got %s" % (arr.tolist(),))
+    return arr

@@ -1,0 +1,71 @@
+"""What one planner step returns: the command, the plan, the best samples and diagnostics."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+#: Status values (the constants of PlannerStatus.msg, lower case).
+STATUS_OK = "ok"
+STATUS_BRAKING = "braking"
+STATUS_ERROR = "error"
+STATUS_GOAL_REACHED = "goal_reached"
+
+
+@dataclass
+class PlanDiagnostics:
+    """Diagnostics of one step (mirrors ``PlannerStatus.msg``).
+
+    ``cp_first`` / ``cp_max``: joint CP of the applied plan at its first step / over the horizon; -1 when
+    not computed (``vanilla_mppi``, or no plan). ``steps_over_threshold``: plan steps with CP > sigma.
+    ``samples_over_threshold``: rollouts with CP > sigma at any step (``vanilla_mppi``: rollouts that
+    overlap a mean predicted agent). ``prediction_age`` [s]: negative when no prediction was used.
+    """
+
+    planner: str
+    estimator: str
+    status: str = STATUS_OK
+    reason: str = "ok"
+    compute_time: float = 0.0
+    beta: float = 0.0
+    eta: float = 0.0
+    min_cost: float = 0.0
+    cp_first: float = -1.0
+    cp_max: float = -1.0
+    steps_over_threshold: int = 0
+    samples_over_threshold: int = 0
+    num_samples: int = 0
+    num_agents: int = 0
+    dropped_agents: int = 0
+    ignored_agents: int = 0
+    prediction_age: float = -1.0
+    stamp: float = 0.0
+
+    def as_dict(self) -> Dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class PlanResult:
+    """One planner step.
+
+    - ``command`` [2]: velocity set-point (v m/s, omega rad/s) reached after one step of the plan
+    - ``controls`` [T, 2]: the plan U* (accelerations a, alpha)
+    - ``states`` [T+1, 5]: the plan rolled out from the current state (row 0 is that state)
+    - ``cp`` [T]: joint CP of the plan per step (None when not computed)
+    - ``top_states`` [n, T+1, 5], ``top_costs`` [n]: the lowest-cost rollouts, best first
+    """
+
+    command: np.ndarray
+    controls: np.ndarray
+    states: np.ndarray
+    top_states: np.ndarray
+    top_costs: np.ndarray
+    diagnostics: PlanDiagnostics
+    cp: Optional[np.ndarray] = None
+
+    @property
+    def status(self) -> str:
+        return self.diagnostics.status
