@@ -340,9 +340,9 @@ class DraMppiPlanner(MppiPlanner):
         elif method is None:
             method = "custom"
         self.method = method
-        kwargs = dict(device=self.device, dtype=self.dtype, n_mc=self.config["n_mc"], seed=self.config["seed"])
-        self.estimator = estimator_factory(method, **kwargs)
-        self.plan_estimator = estimator_factory(method, **kwargs)
+        options = dict(n_mc=self.config["n_mc"], seed=self.config["seed"])
+        self.estimator = _build_estimator(estimator_factory, method, self.device, self.dtype, options)
+        self.plan_estimator = _build_estimator(estimator_factory, method, self.device, self.dtype, options)
 
     @property
     def estimator_name(self) -> str:
@@ -414,6 +414,22 @@ def make_planner(config: Optional[Mapping[str, Any]] = None, estimator_factory: 
     """The planner variant named by ``config['planner']`` (``dra_mppi`` or ``vanilla_mppi``)."""
     cfg = validate_planner_config(config)
     return PLANNERS[cfg["planner"]](cfg, estimator_factory=estimator_factory)
+
+
+def _build_estimator(factory: EstimatorFactory, method: str, device: torch.device, dtype: torch.dtype,
+                     options: Mapping[str, Any]):
+    """``factory(method, device=, dtype=, **options)``, leaving out the options the method does not take
+    (``n_mc`` and ``seed`` only matter to sampling estimators)."""
+    options = dict(options)
+    while True:
+        try:
+            return factory(method, device=device, dtype=dtype, **options)
+        except TypeError as exc:
+            unknown = [name for name in options if "'%s'" % name in str(exc)]
+            if not unknown:
+                raise
+            for name in unknown:
+                options.pop(name)
 
 
 def _check_state(state: Sequence[float]) -> np.ndarray:
