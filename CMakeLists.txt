@@ -24,6 +24,7 @@ catkin_install_python(
   PROGRAMS
   scripts/benchmark_perception
   scripts/check_setup
+  scripts/run_experiments
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

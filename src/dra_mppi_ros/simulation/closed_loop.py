@@ -1,0 +1,274 @@
+"""One headless closed-loop run: simulator → perception → planner → robot, recorded as a ROS 1 bag.
+
+Timing (simulated time ``t = k / sim_rate``, every stamp is the time of the state it describes, as in a
+ROS run whose nodes answer instantly):
+
+- every simulator step ``k`` (20 Hz): ``/odom`` (robot state at ``t``), ``/pedestrians/ground_truth``,
+  ``/pedestrians/detections`` (noisy, unlabelled ``PoseArray``) and ``/pedestrians/tracked`` (tracker
+  output for those detections), all stamped ``t``; then the collision and goal checks at ``t``;
+- every ``sim_rate / control_rate``-th step (5 Hz): the predictor forecasts the tracked agents
+  (``/pedestrians/predictions``, stamp ``t``) and the planner plans from the state at ``t``
+  (``/cmd_vel``, ``/planner/status``, ``/planner/plan`` at ``t``); the command is held until the next;
+- then the crowd steps (feeling the robot at ``t``) and the robot follows the held velocity command
+  within its acceleration limits for one simulator step (:meth:`UnicycleModel.track_velocity_command`).
+
+``/scenario`` (t = 0) holds the scenario with the effective simulator parameters in ``simulator`` and,
+under ``run``, the planner, seed, run index, estimator and the effective planner, tracker and predictor
+configs: a bag is self-describing.
+
+Outcome: a collision is a robot–pedestrian centre distance below ``r_robot + r_ped`` at a simulator step
+(first time and pedestrian recorded; the run goes on unless ``stop_on_collision``); success = the goal
+reached without any collision before the timeout. Randomness: the run's ``seed`` seeds the crowd, the
+detector (independent numpy streams) and torch's global generator; the planner keeps its config seed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Dict, List, Mapping, Optional, Union
+
+import numpy as np
+import torch
+
+from dra_mppi_ros.configuration import ConfigError, load_yaml
+from dra_mppi_ros.planning import make_planner, merge_config, validate_planner_config
+from dra_mppi_ros.recording import RunRecorder
+from dra_mppi_ros.simulation.config_files import config_path
+from dra_mppi_ros.simulation.crowd import Crowd, steps_per_period
+from dra_mppi_ros.simulation.perception import Perception, SimulatedDetector
+from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.simulation.social_force import SIMULATOR_SCHEMA
+from dra_mppi_ros.types import STATE_PSI, STATE_V, AgentSnapshot
+
+#: PlannerStatus.status codes of the planner's status names.
+STATUS_CODES = {"ok": 0, "braking": 1, "error": 2, "goal_reached": 3}
+
+#: Episode outcomes; ``failed``: the run raised (set by the runner).
+OUTCOMES = ("success", "collision", "timeout", "failed")
+
+ConfigSource = Union[str, os.PathLike, Mapping[str, Any], None]
+
+
+@dataclass
+class EpisodeOutcome:
+    """What one run did. Times in simulated seconds except ``wall_time`` (s) and ``compute_time_ms``."""
+
+    scenario: str
+    planner: str
+    seed: int
+    index: int = 0
+    bag_path: str = ""
+    outcome: str = "failed"
+    reached_goal: bool = False
+    goal_time: Optional[float] = None
+    duration: float = 0.0
+    collided: bool = False
+    first_collision_time: Optional[float] = None
+    first_collision_id: Optional[int] = None
+    collided_ids: List[int] = field(default_factory=list)
+    min_clearance: float = math.inf
+    sim_steps: int = 0
+    planner_steps: int = 0
+    compute_time_ms: float = 0.0
+    wall_time: float = 0.0
+    estimator: str = ""
+    error: str = ""
+    traceback: str = ""
+
+    @property
+    def success(self) -> bool:
+        return self.outcome == "success"
+
+    def as_dict(self) -> Dict[str, Any]:
+        out = asdict(self)
+        out["success"] = self.success
+        if not math.isfinite(out["min_clearance"]):
+            out["min_clearance"] = None
+        return out
+
+
+class _NoRecorder:
+    """Stands in for :class:`RunRecorder` when a run is not recorded."""
+
+    def __getattr__(self, name):
+        return lambda *args, **kwargs: None
+
+
+# ---------------------------------------------------------------------------------------- configuration
+def load_config(source: ConfigSource, default_name: str) -> Dict[str, Any]:
+    """A config mapping from a path, a mapping, or (None) the package's ``config/<default_name>``."""
+    if source is None:
+        return load_yaml(config_path(default_name))
+    if isinstance(source, Mapping):
+        return dict(source)
+    return load_yaml(source)
+
+
+def simulator_config_for(scenario: Scenario, base: ConfigSource = None) -> Dict[str, Any]:
+    """Validated social-force parameters: ``base`` (default ``config/simulator.yaml``) + the scenario's."""
+    merged = dict(load_config(base, "simulator.yaml"))
+    merged.update(scenario.data.get("simulator") or {})
+    return SIMULATOR_SCHEMA.validate(merged, where="simulator")
+
+
+def planner_config_for(scenario: Scenario, base: ConfigSource = None, planner: Optional[str] = None,
+                       estimator: Optional[str] = None) -> Dict[str, Any]:
+    """The validated planner config of a run.
+
+    ``base`` (default ``config/planner.yaml``), then the task from the scenario (reference path start →
+    goal, goal tolerance, v_ref, robot radius, corridor walls), then ``planner`` / ``estimator`` when
+    given, then the scenario's ``planner_overrides``.
+    """
+    corridor = scenario.data["corridor"]
+    robot = scenario.data["robot"]
+    task = {
+        "robot": {"radius": robot["radius"]},
+        "cost": {"v_ref": robot["v_ref"]},
+        "reference": {
+            "path": [list(map(float, scenario.start[:2])), list(map(float, scenario.goal))],
+            "goal": list(map(float, scenario.goal)),
+            "goal_tolerance": robot["goal_tolerance"],
+        },
+        "boundary": {"y_min": corridor["y_min"], "y_max": corridor["y_max"]},
+    }
+    if planner is not None:
+        task["planner"] = planner
+    if estimator is not None:
+        task["estimator"] = estimator
+    config = merge_config(merge_config(load_config(base, "planner.yaml"), task), scenario.data["planner_overrides"])
+    return validate_planner_config(config, source="planner config")
+
+
+def status_fields(result, stamp: float, record_compute_time: bool = True) -> Dict[str, Any]:
+    """``/planner/status`` fields of a :class:`~dra_mppi_ros.planning.PlanResult`."""
+    d = result.diagnostics
+    return dict(
+        planner=d.planner, estimator=d.estimator, status=STATUS_CODES.get(d.status, STATUS_CODES["error"]),
+        reason=d.reason, compute_time=d.compute_time if record_compute_time else 0.0, temperature=d.beta,
+        eta=d.eta, min_cost=d.min_cost, cp_first=d.cp_first, cp_max=d.cp_max,
+        steps_over_threshold=d.steps_over_threshold, samples_over_threshold=d.samples_over_threshold,
+        num_samples=d.num_samples, num_agents=d.num_agents, dropped_agents=d.dropped_agents,
+        prediction_age=d.prediction_age, command=(float(result.command[0]), float(result.command[1])),
+    )
+
+
+# ---------------------------------------------------------------------------------------- the run
+def run_episode(
+    scenario: Union[Scenario, str, os.PathLike],
+    planner_config: ConfigSource = None,
+    seed: Optional[int] = None,
+    bag_path: Optional[Union[str, os.PathLike]] = None,
+    *,
+    planner: Optional[str] = None,
+    estimator: Optional[str] = None,
+    index: int = 0,
+    simulator_config: ConfigSource = None,
+    tracker_config: ConfigSource = None,
+    predictor_config: ConfigSource = None,
+    record_compute_time: bool = True,
+) -> EpisodeOutcome:
+    """Simulate one run of ``scenario`` and record it to ``bag_path`` (None: not recorded).
+
+    ``planner_config``: path or mapping (None: ``config/planner.yaml``); ``planner`` / ``estimator``
+    override its variant and risk estimator. ``seed`` (None: the scenario's) seeds the world.
+    ``record_compute_time=False`` writes 0 as the planner's compute time, the only wall-clock value a bag
+    holds (the bag is then a pure function of its inputs). Raises on any error (the bag is closed).
+    """
+    wall_start = time.perf_counter()
+    if not isinstance(scenario, Scenario):
+        scenario = Scenario.from_yaml(scenario)
+    seed = int(scenario.data["seed"] if seed is None else seed)
+    if seed < 0:
+        raise ConfigError("seed: must be >= 0, got %d" % seed)
+    sim_config = simulator_config_for(scenario, simulator_config)
+    plan_config = planner_config_for(scenario, planner_config, planner, estimator)
+    perception = Perception(scenario.data["perception"], load_config(tracker_config, "tracker.yaml"),
+                            load_config(predictor_config, "predictor.yaml"))
+    crowd_seed, detector_seed = np.random.SeedSequence(seed).spawn(2)
+    torch.manual_seed(seed)
+    crowd = Crowd.from_scenario(scenario, sim_config, np.random.default_rng(crowd_seed))
+    detector = SimulatedDetector(scenario.data["perception"]["detection_noise_std"],
+                                 scenario.data["perception"]["labelled"], np.random.default_rng(detector_seed))
+    mppi = make_planner(plan_config)
+    robot_model = mppi.model
+    name = scenario.data["name"]
+    outcome = EpisodeOutcome(scenario=name, planner=mppi.name, seed=seed, index=index, estimator=mppi.estimator_name,
+                             bag_path=os.fspath(bag_path) if bag_path else "")
+
+    recorded = Scenario(dict(scenario.data, simulator=sim_config)).with_run(
+        planner=mppi.name, seed=seed, index=index, estimator=mppi.estimator_name, planner_config=plan_config,
+        tracker_config=perception.tracker_config if perception.use_tracker else None,
+        predictor_config=perception.predictor.config,
+    )
+    frame = scenario.data["frame_id"]
+    dt = scenario.sim_dt
+    control_every = steps_per_period(scenario.control_dt, dt, "control_rate")
+    last_step = int(math.ceil(scenario.data["timeout"] / dt - 1e-9))
+    hit_distance = scenario.collision_distance
+    stop_on_collision = scenario.data["stop_on_collision"]
+
+    state = np.array([scenario.start[0], scenario.start[1], scenario.start[2], 0.0, 0.0])
+    command = (0.0, 0.0)
+    compute_times = []
+    recorder = RunRecorder(os.fspath(bag_path)) if bag_path else _NoRecorder()
+    try:
+        recorder.scenario(0.0, recorded.to_yaml())
+        for k in range(last_step + 1):
+            t = k * dt
+            truth = crowd.snapshot()
+            truth.stamp = t
+            detections = detector.detect(truth)
+            tracked = perception.update(detections, truth)
+            recorder.odom(t, state, frame)
+            recorder.agents("/pedestrians/ground_truth", truth)
+            recorder.detections(t, detections.positions, frame)
+            recorder.agents("/pedestrians/tracked", AgentSnapshot(t, tracked.agents, tracked.frame_id))
+            outcome.sim_steps = k + 1
+            outcome.duration = t
+            if crowd.count:
+                distances = np.linalg.norm(crowd.positions - state[:2], axis=1)
+                outcome.min_clearance = min(outcome.min_clearance, float(distances.min()) - hit_distance)
+                hits = distances < hit_distance
+                if hits.any():
+                    if not outcome.collided:
+                        outcome.collided = True
+                        outcome.first_collision_time = t
+                        outcome.first_collision_id = int(crowd.ids[int(np.argmin(distances))])
+                    for pid in crowd.ids[hits].tolist():
+                        if pid not in outcome.collided_ids:
+                            outcome.collided_ids.append(int(pid))
+                    if stop_on_collision:
+                        break
+            if bool(scenario.goal_reached(state[:2])):
+                outcome.reached_goal = True
+                outcome.goal_time = t
+                break
+            if k == last_step:
+                break
+            if k % control_every == 0:
+                prediction = perception.predict()
+                result = mppi.plan(state, prediction, t)
+                command = (float(result.command[0]), float(result.command[1]))
+                compute_times.append(result.diagnostics.compute_time)
+                outcome.planner_steps += 1
+                recorder.predictions(prediction, t)
+                recorder.cmd_vel(t, command[0], command[1])
+                recorder.status(t, status_fields(result, t, record_compute_time), frame)
+                recorder.plan(t, result.states, frame)
+            velocity = state[STATE_V] * np.array([math.cos(state[STATE_PSI]), math.sin(state[STATE_PSI])])
+            crowd.step(state[:2].copy(), velocity)
+            state = robot_model.track_velocity_command(state, command[0], command[1], dt)
+    finally:
+        recorder.close()
+    if outcome.collided:
+        outcome.outcome = "collision"
+    elif outcome.reached_goal:
+        outcome.outcome = "success"
+    else:
+        outcome.outcome = "timeout"
+    outcome.compute_time_ms = 1e3 * float(np.mean(compute_times)) if compute_times else 0.0
+    outcome.wall_time = time.perf_counter() - wall_start
+    return outcome

@@ -1,0 +1,105 @@
+"""The robot's perception in the headless loop: a simulated detector, then tracker + predictor.
+
+- :class:`SimulatedDetector`: ground-truth positions plus N(0, s² I) noise (scenario
+  ``perception.detection_noise_std``). Unlabelled detections come in a random order every frame
+  (a people detector has no identities; the ``PoseArray`` order means nothing); labelled ones keep
+  the simulator's ids (motion capture).
+- :class:`Perception`: the pipeline chosen by the scenario's ``perception`` section: detections →
+  :class:`~dra_mppi_ros.tracking.MultiTargetTracker` (``use_tracker: true``, the default) or the
+  ground truth itself (``use_tracker: false``: true positions and velocities), then the predictor
+  named by ``perception.predictor``. Tracker and predictor configs are ``config/tracker.yaml`` and
+  ``config/predictor.yaml`` with the scenario's ``tracker_overrides`` / ``predictor_overrides``.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any, Dict, Mapping, Optional
+
+import numpy as np
+
+from dra_mppi_ros.configuration import load_yaml
+from dra_mppi_ros.prediction import make_predictor
+from dra_mppi_ros.simulation.config_files import config_path
+from dra_mppi_ros.tracking import MultiTargetTracker
+from dra_mppi_ros.types import AgentSnapshot, MixturePrediction
+
+
+def merge(base: Mapping[str, Any], overrides: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
+    """``base`` with ``overrides`` merged in, nested mappings key by key (neither argument is modified)."""
+    out = copy.deepcopy(dict(base))
+    for key, value in (overrides or {}).items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+@dataclass
+class Detections:
+    """One detector frame at ``stamp``: ``positions`` [N, 2] m, ``ids`` [N] (labelled) or None."""
+
+    stamp: float
+    positions: np.ndarray
+    ids: Optional[np.ndarray] = None
+
+
+class SimulatedDetector:
+    """Noisy detections of the ground truth; deterministic given its ``rng``."""
+
+    def __init__(self, noise_std: float, labelled: bool, rng: np.random.Generator) -> None:
+        self.noise_std = float(noise_std)
+        self.labelled = bool(labelled)
+        self.rng = rng
+
+    def detect(self, truth: AgentSnapshot) -> Detections:
+        n = len(truth.agents)
+        positions = np.array([a.position for a in truth.agents], dtype=float).reshape(n, 2)
+        ids = np.array([a.id for a in truth.agents], dtype=np.int64)
+        if self.noise_std > 0.0 and n:
+            positions = positions + self.rng.normal(0.0, self.noise_std, size=(n, 2))
+        if self.labelled:
+            return Detections(truth.stamp, positions, ids)
+        order = self.rng.permutation(n)
+        return Detections(truth.stamp, positions[order], None)
+
+
+class Perception:
+    """Tracker (or ground truth) and predictor, configured from the scenario's ``perception`` section.
+
+    ``tracker_config`` / ``predictor_config``: base mappings (None: the package's ``config/tracker.yaml``
+    and ``config/predictor.yaml``); the scenario's overrides and predictor name are applied on top.
+    """
+
+    def __init__(self, perception: Mapping[str, Any], tracker_config: Optional[Mapping[str, Any]] = None,
+                 predictor_config: Optional[Mapping[str, Any]] = None) -> None:
+        self.use_tracker = bool(perception["use_tracker"])
+        self.labelled = bool(perception["labelled"])
+        if tracker_config is None:
+            tracker_config = load_yaml(config_path("tracker.yaml"))
+        if predictor_config is None:
+            predictor_config = load_yaml(config_path("predictor.yaml"))
+        self.tracker_config = merge(tracker_config, perception.get("tracker_overrides"))
+        self.predictor_config = merge(predictor_config, perception.get("predictor_overrides"))
+        self.predictor_config["name"] = perception["predictor"]
+        self.tracker = MultiTargetTracker(self.tracker_config) if self.use_tracker else None
+        self.predictor = make_predictor(self.predictor_config)
+        self.tracked = AgentSnapshot(stamp=0.0)
+
+    def update(self, detections: Detections, truth: AgentSnapshot) -> AgentSnapshot:
+        """Feed one frame; returns the agents the predictor will see (``/pedestrians/tracked``)."""
+        if self.tracker is None:
+            self.tracked = truth
+        elif self.labelled:
+            self.tracked = self.tracker.update_labelled(detections.stamp, detections.ids, detections.positions,
+                                                        frame_id=truth.frame_id)
+        else:
+            self.tracked = self.tracker.update_unlabelled(detections.stamp, detections.positions,
+                                                          frame_id=truth.frame_id)
+        return self.tracked
+
+    def predict(self) -> MixturePrediction:
+        """Forecast of the last tracked agents, stamped with their stamp."""
+        return self.predictor.predict(self.tracked)
