@@ -23,8 +23,17 @@ catkin_package(CATKIN_DEPENDS geometry_msgs message_runtime std_msgs)
 catkin_install_python(
   PROGRAMS
   scripts/benchmark_perception
+  scripts/benchmark_simulation
+  scripts/benchmark_scoring
   scripts/check_setup
   scripts/run_experiments
+  scripts/run_paper_experiments
+  scripts/demo
+  scripts/planner_node
+  scripts/predictor_node
+  scripts/score_bags
+  scripts/simulator_node
+  scripts/tracker_node
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

@@ -106,25 +106,19 @@ def test_shipped_config_files_are_found_and_valid(ros):
         assert params.core_config({}, schema.validate, name)
 
 
-def test_scenario_layers_for_planner_and_predictor(ros_env):
-    from dra_mppi_ros.planning import validate_planner_config
+def test_scenario_layer_for_the_predictor_follows_the_runner(ros_env):
+    from dra_mppi_ros.prediction import PREDICTOR_SCHEMA
     from dra_mppi_ros.ros.params import core_config
-    from dra_mppi_ros.ros.planner_node import scenario_planner_overrides
     from dra_mppi_ros.ros.predictor_node import scenario_predictor_overrides
+    from dra_mppi_ros.simulation.perception import Perception
 
     scenario = Scenario.from_dict({
-        "robot": {"start": [1.0, 0.5, 0.0], "goal": [30.0, 0.5], "radius": 0.25, "v_ref": 1.5},
-        "corridor": {"y_min": -2.0, "y_max": 2.5},
-        "pedestrians": {"diagonal_y_sign": -1},
-        "perception": {"predictor": "markov_chain", "predictor_overrides": {"noise_std": 0.1}},
-        "planner_overrides": {"cost": {"lateral": 3.0}},
+        "perception": {"predictor": "markov_chain", "predictor_overrides": {"noise_std": 0.1, "name": "x"}},
     })
-    layer = scenario_planner_overrides(scenario)
-    config = core_config({"config": {"planner": "vanilla_mppi"}}, validate_planner_config, "planner.yaml", layer)
-    assert config["reference"]["path"] == [[1.0, 0.5], [30.0, 0.5]] and config["reference"]["goal"] == [30.0, 0.5]
-    assert (config["boundary"]["y_min"], config["boundary"]["y_max"]) == (-2.0, 2.5)
-    assert config["robot"]["radius"] == 0.25 and config["cost"]["v_ref"] == 1.5 and config["cost"]["lateral"] == 3.0
-    assert config["planner"] == "vanilla_mppi"  # the launch's override wins over file and scenario
-    pred = scenario_predictor_overrides(scenario)
-    assert pred["name"] == "markov_chain" and pred["noise_std"] == 0.1
-    assert pred["markov_chain"]["diagonal_y_sign"] == -1
+    layer = scenario_predictor_overrides(scenario)
+    config = core_config({}, PREDICTOR_SCHEMA.validate, "predictor.yaml", layer)
+    runner = Perception(scenario.data["perception"]).predictor.config
+    assert config == runner and config["name"] == "markov_chain" and config["noise_std"] == 0.1
+    # the launch's overrides win
+    config = core_config({"config": {"name": "constant_velocity"}}, PREDICTOR_SCHEMA.validate, "predictor.yaml", layer)
+    assert config["name"] == "constant_velocity"

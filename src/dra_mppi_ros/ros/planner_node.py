@@ -16,7 +16,8 @@ Safety:
 
 Reference path: ``config/reference/path`` (a parameter), replaced by any ``nav_msgs/Path`` on
 ``reference_topic``; with ``use_scenario`` the latched ``/scenario`` gives path, goal, corridor walls,
-robot radius, reference speed and the scenario's ``planner_overrides`` (launch overrides still win).
+robot radius, reference speed and the scenario's ``planner_overrides``, applied as the headless runner
+does (:func:`dra_mppi_ros.simulation.closed_loop.planner_config_for`) over the file and ``config``.
 """
 
 from __future__ import annotations
@@ -36,8 +37,8 @@ from dra_mppi_ros.msg import PlannerStatus, PredictionArray
 from dra_mppi_ros.planning import make_planner, validate_planner_config
 from dra_mppi_ros.planning.result import PlanResult
 from dra_mppi_ros.ros import conversions, markers
-from dra_mppi_ros.ros.params import core_config, deep_merge, node_parameters, run_node, wait_for_scenario
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.ros.params import core_config, node_parameters, run_node, wait_for_scenario
+from dra_mppi_ros.simulation.closed_loop import planner_config_for, status_fields
 from dra_mppi_ros.types import MixturePrediction
 
 PLANNER_NODE_SCHEMA = Schema(
@@ -53,43 +54,13 @@ PLANNER_NODE_SCHEMA = Schema(
         "frame_id": Field("str", "odom", "planning frame (odometry, predictions and path must be in it)"),
         "use_scenario": Field("bool", False, "take path, goal, walls and overrides from the latched /scenario"),
         "scenario_timeout": Field("float", 60.0, "wall seconds to wait for /scenario", minimum=0.0),
+        "torch_threads": Field("int", 1, "torch.set_num_threads before the planner is built (0: torch's default; "
+                               "the config's threads wins when set); more threads than free cores is much slower",
+                               minimum=0),
         "publish_markers": Field("bool", True, "publish /planner/markers when someone listens"),
         "marker_ellipse_every": Field("int", 5, "draw prediction 3-sigma ellipses every this many steps", minimum=1),
     }
 )
-
-STATUS_BY_NAME = {"ok": PlannerStatus.OK, "braking": PlannerStatus.BRAKING, "error": PlannerStatus.ERROR,
-                  "goal_reached": PlannerStatus.GOAL_REACHED}
-
-
-def scenario_planner_overrides(scenario: Scenario) -> Dict[str, Any]:
-    """Planner config from a scenario: the start -> goal path, the corridor walls, robot radius and
-    reference speed, then the scenario's ``planner_overrides``."""
-    data = scenario.data
-    layer = {
-        "reference": {
-            "path": scenario.reference_path.tolist(),
-            "goal": scenario.goal.tolist(),
-            "goal_tolerance": data["robot"]["goal_tolerance"],
-        },
-        "boundary": {"y_min": data["corridor"]["y_min"], "y_max": data["corridor"]["y_max"]},
-        "robot": {"radius": data["robot"]["radius"]},
-        "cost": {"v_ref": data["robot"]["v_ref"]},
-    }
-    return deep_merge(layer, data.get("planner_overrides") or {})
-
-
-def status_fields(result: PlanResult, command: Tuple[float, float]) -> Dict[str, Any]:
-    """PlannerStatus fields of a planner step whose ``command`` was sent."""
-    d = result.diagnostics
-    return dict(
-        planner=d.planner, estimator=d.estimator, status=STATUS_BY_NAME.get(d.status, PlannerStatus.ERROR),
-        reason=d.reason, compute_time=d.compute_time, temperature=d.beta, eta=d.eta, min_cost=d.min_cost,
-        cp_first=d.cp_first, cp_max=d.cp_max, steps_over_threshold=d.steps_over_threshold,
-        samples_over_threshold=d.samples_over_threshold, num_samples=d.num_samples, num_agents=d.num_agents,
-        dropped_agents=d.dropped_agents, prediction_age=d.prediction_age, command=command,
-    )
-
 
 class PlannerNode:
     """The control loop; see the module docstring for the behaviour."""
@@ -97,6 +68,10 @@ class PlannerNode:
     def __init__(self, params: Dict[str, Any], config: Dict[str, Any], x_range: Optional[Tuple[float, float]] = None):
         self.params = params
         self.config = config
+        if params["torch_threads"] > 0:
+            import torch
+
+            torch.set_num_threads(params["torch_threads"])
         self.planner = make_planner(config)
         self.frame_id = params["frame_id"]
         self.timeout = params["stale_timeout"]
@@ -129,13 +104,16 @@ class PlannerNode:
     @classmethod
     def from_parameters(cls) -> PlannerNode:
         params = node_parameters(PLANNER_NODE_SCHEMA)
-        scenario_layer, x_range = None, None
+        validate, x_range = validate_planner_config, None
         if params["use_scenario"]:
             scenario = wait_for_scenario(params["scenario_timeout"])
-            scenario_layer = scenario_planner_overrides(scenario)
             x_range = (scenario.data["corridor"]["x_min"], scenario.data["corridor"]["x_max"])
-        config = core_config(params, validate_planner_config, "planner.yaml", scenario_layer)
-        return cls(params, config, x_range)
+
+            def validate(data: Dict[str, Any]) -> Dict[str, Any]:
+                # as the headless runner: the task (path, goal, walls, radius, v_ref), then planner_overrides
+                return planner_config_for(scenario, data)
+
+        return cls(params, core_config(params, validate, "planner.yaml"), x_range)
 
     # -- inputs -----------------------------------------------------------------------------------
     def _check_frame(self, frame: str, what: str) -> None:
@@ -244,7 +222,7 @@ class PlannerNode:
                 self._brake(after, problem, PlannerStatus.BRAKING)
                 return
             self.cmd_pub.publish(conversions.cmd_vel(*command))
-            self.status_pub.publish(conversions.planner_status(stamp, status_fields(result, command), self.frame_id))
+            self.status_pub.publish(conversions.planner_status(stamp, status_fields(result, stamp), self.frame_id))
             self.plan_pub.publish(conversions.path(stamp, result.states, self.frame_id))
             if self._braking_reason is not None:
                 rospy.loginfo("%s: planning again (%s)", rospy.get_name(), result.diagnostics.reason)

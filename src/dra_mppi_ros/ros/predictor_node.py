@@ -33,12 +33,10 @@ PREDICTOR_NODE_SCHEMA = Schema(
 
 
 def scenario_predictor_overrides(scenario: Scenario) -> Dict[str, Any]:
-    """What a scenario says about prediction: the predictor's name, the Markov chain's diagonal sign
-    (it must match the simulated crowd's) and ``perception.predictor_overrides``."""
-    perception, peds = scenario.data["perception"], scenario.data["pedestrians"]
-    overrides: Dict[str, Any] = {"name": perception["predictor"],
-                                 "markov_chain": {"diagonal_y_sign": peds.get("diagonal_y_sign", 1)}}
-    return deep_merge(overrides, perception.get("predictor_overrides") or {})
+    """What a scenario says about prediction, as the headless runner's ``Perception`` applies it:
+    ``perception.predictor_overrides``, then the predictor's name ``perception.predictor``."""
+    perception = scenario.data["perception"]
+    return deep_merge(perception.get("predictor_overrides") or {}, {"name": perception["predictor"]})
 
 
 class PredictorNode:
