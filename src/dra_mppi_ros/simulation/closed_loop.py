@@ -217,7 +217,7 @@ def run_episode(
     try:
         recorder.scenario(0.0, recorded.to_yaml())
         for k in range(last_step + 1):
-            t = k * dt
+            t = round(k * dt, 9)  # the nanosecond grid of the recorded stamps
             truth = crowd.snapshot()
             truth.stamp = t
             detections = detector.detect(truth)
