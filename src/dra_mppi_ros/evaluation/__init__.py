@@ -1,0 +1,35 @@
+"""Offline evaluation of run bags with rosbags alone (no rospy, no genpy): read, score, aggregate, plot.
+
+- :mod:`.bag_reader`: :func:`read_run` -> :class:`RunRecording` (numpy arrays, header stamps).
+- :mod:`.metrics`: :func:`score_recording` -> :class:`RunScore` (definitions in its docstring).
+- :mod:`.collision_probability`: the a-posteriori joint CP per control step.
+- :mod:`.scoring`: :func:`score_bags` over many bags in worker processes, failures as error rows.
+- :mod:`.aggregate`, :mod:`.tables`, :mod:`.plots`: Tables I/II (markdown, CSV) and box plots.
+- :mod:`.cli` (``scripts/score_bags``), :mod:`.experiments` (``scripts/run_paper_experiments``),
+  :mod:`.benchmark` (``scripts/benchmark_scoring``).
+"""
+
+from __future__ import annotations
+
+from dra_mppi_ros.evaluation.aggregate import GroupSummary, Statistic, summarize
+from dra_mppi_ros.evaluation.bag_reader import RunRecording, read_run
+from dra_mppi_ros.evaluation.config import SCORING_SCHEMA, load_scoring_config
+from dra_mppi_ros.evaluation.errors import (
+    BagError,
+    BagNotFoundError,
+    CorruptBagError,
+    InvalidMessageError,
+    InvalidScenarioError,
+    MissingScenarioError,
+    MissingTopicError,
+    ScoringFailure,
+)
+from dra_mppi_ros.evaluation.metrics import RunScore, score_recording
+from dra_mppi_ros.evaluation.scoring import find_bags, score_bag, score_bags
+
+__all__ = [
+    "BagError", "BagNotFoundError", "CorruptBagError", "InvalidMessageError", "InvalidScenarioError",
+    "MissingScenarioError", "MissingTopicError", "ScoringFailure", "GroupSummary", "RunRecording", "RunScore",
+    "SCORING_SCHEMA", "Statistic", "find_bags", "load_scoring_config", "read_run", "score_bag", "score_bags",
+    "score_recording", "summarize",
+]

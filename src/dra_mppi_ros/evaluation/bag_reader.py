@@ -1,0 +1,290 @@
+"""Read what the scorer needs from one run bag into numpy arrays, with rosbags alone (no ROS, no genpy).
+
+Message types come from the bag's own connection definitions (``rosbags.highlevel.AnyReader``), so a
+bag written by :class:`dra_mppi_ros.recording.RunRecorder` and one written by ``rosbag record`` read
+the same way, on a machine without ROS. All times are **header stamps** (the run's clock: simulated
+time in simulation), never bag receive times (``rosbag record`` stores wall-clock receive times).
+
+Failures raise the :mod:`.errors` classes, each naming the file and the cause.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Mapping, Tuple
+
+import numpy as np
+from rosbags.highlevel import AnyReader
+
+from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.evaluation.errors import (
+    BagNotFoundError,
+    CorruptBagError,
+    InvalidMessageError,
+    InvalidScenarioError,
+    MissingScenarioError,
+    MissingTopicError,
+)
+from dra_mppi_ros.simulation.scenario import Scenario
+
+
+@dataclass
+class OdometryTrack:
+    """The robot's recorded poses: ``stamps`` [N] s (strictly increasing), ``xy`` [N, 2] m,
+    ``yaw`` [N] rad, ``speed`` [N] m/s (body-frame ``twist.linear.x``)."""
+
+    stamps: np.ndarray
+    xy: np.ndarray
+    yaw: np.ndarray
+    speed: np.ndarray
+
+    def position_at(self, t: np.ndarray) -> np.ndarray:
+        """Positions [..., 2] linearly interpolated at times ``t`` [...] (clamped to the recorded span)."""
+        t = np.asarray(t, dtype=float)
+        return np.stack([np.interp(t, self.stamps, self.xy[:, 0]), np.interp(t, self.stamps, self.xy[:, 1])], -1)
+
+
+@dataclass
+class CrowdTrack:
+    """Ground-truth pedestrians: ``stamps`` [M] s, ``ids`` [P] (sorted), ``positions`` [M, P, 2] m with NaN
+    where pedestrian p is absent from message m, ``radii`` [P] m (last radius seen; 0 when unknown)."""
+
+    stamps: np.ndarray
+    ids: np.ndarray
+    positions: np.ndarray
+    radii: np.ndarray
+
+
+@dataclass
+class PredictionStep:
+    """The first horizon step of one ``PredictionArray`` (one control step).
+
+    The forecast is for time ``stamp + dt``. ``means`` [N_o, N_m, 2] m, ``covariances`` [N_o, N_m, 2, 2] m²,
+    ``weights`` [N_o, N_m] (zero-padded where an agent has fewer modes), ``radii`` [N_o] m, ``ids`` [N_o].
+    ``dt`` is NaN when the array holds no agent. ``dropped`` counts agents left out for non-finite values.
+    """
+
+    stamp: float
+    dt: float
+    ids: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    weights: np.ndarray
+    radii: np.ndarray
+    dropped: int = 0
+
+
+@dataclass
+class StatusTrack:
+    """Planner diagnostics: ``stamps`` [Q] s, ``compute_time`` [Q] s, ``status`` [Q] codes, ``planners``
+    (distinct planner names seen, in order of appearance)."""
+
+    stamps: np.ndarray
+    compute_time: np.ndarray
+    status: np.ndarray
+    planners: List[str]
+
+
+@dataclass
+class RunRecording:
+    """Everything the scorer reads from one bag."""
+
+    path: str
+    scenario: Scenario
+    odom: OdometryTrack
+    crowd: CrowdTrack
+    predictions: List[PredictionStep]
+    status: StatusTrack
+
+    @property
+    def planner(self) -> str:
+        """``/scenario``'s ``run.planner``, else the planner named in ``/planner/status``, else ''."""
+        name = (self.scenario.data.get("run") or {}).get("planner")
+        if name:
+            return str(name)
+        return self.status.planners[0] if self.status.planners else ""
+
+
+def stamp_seconds(header) -> float:
+    """A std_msgs/Header's stamp in seconds."""
+    stamp = header.stamp
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def read_run(path: str, topics: Mapping[str, str]) -> RunRecording:
+    """Read one bag. ``topics`` maps the roles ``scenario``, ``odom``, ``ground_truth``, ``predictions``,
+    ``status`` to topic names (``SCORING_SCHEMA['topics']``).
+
+    Raises BagNotFoundError, CorruptBagError, MissingTopicError, MissingScenarioError,
+    InvalidScenarioError or InvalidMessageError.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise BagNotFoundError(path, "no such file or directory")
+    if os.path.isfile(path) and not path.endswith(".bag"):
+        raise CorruptBagError(path, "not a ROS 1 bag (expected a .bag file or a ROS 2 bag directory)")
+    messages: Dict[str, List[Any]] = {role: [] for role in topics}
+    try:
+        with AnyReader([Path(path)]) as reader:
+            available = reader.topics
+            if topics["scenario"] not in available or available[topics["scenario"]].msgcount == 0:
+                raise MissingScenarioError(path, "no %s message: the bag is not self-describing" % topics["scenario"])
+            missing = [name for role, name in topics.items() if role != "scenario" and
+                       (name not in available or available[name].msgcount == 0)]
+            if missing:
+                absent = [name for name in missing if name not in available]
+                raise MissingTopicError(path, "needed topic%s %s %s" % (
+                    "s" if len(missing) > 1 else "", ", ".join(missing),
+                    "not in the bag" if len(absent) == len(missing) else "absent or without messages"))
+            role_of = {name: role for role, name in topics.items()}
+            connections = [c for c in reader.connections if c.topic in role_of]
+            deserialize = _deserializer(reader, connections)
+            for connection, _, raw in reader.messages(connections=connections):
+                messages[role_of[connection.topic]].append(deserialize(raw, connection.msgtype))
+    except (MissingScenarioError, MissingTopicError):
+        raise
+    except Exception as exc:  # rosbags raises several types for damaged files (ReaderError, struct, lz4 ...)
+        raise CorruptBagError(path, "cannot read the bag (truncated, unindexed or damaged): %s: %s"
+                              % (type(exc).__name__, exc)) from None
+    scenario = _scenario(path, messages["scenario"], topics["scenario"])
+    return RunRecording(
+        path=path,
+        scenario=scenario,
+        odom=_odometry(path, messages["odom"], topics["odom"]),
+        crowd=_crowd(path, messages["ground_truth"], topics["ground_truth"]),
+        predictions=[_prediction_step(path, m, topics["predictions"]) for m in messages["predictions"]],
+        status=_status(messages["status"]),
+    )
+
+
+#: Type stores whose generated deserializers are reused across bags with the same definitions (per process).
+_TYPESTORES: Dict[Tuple[Tuple[str, str], ...], Any] = {}
+
+
+def _deserializer(reader: AnyReader, connections: List[Any]) -> Callable[[bytes, str], Any]:
+    """``reader.deserialize``, or the same from an earlier bag's type store when every connection's type and
+    definition digest matches: rosbags generates (compiles) deserializers per type store, which costs more
+    than deserializing a 25 s run; the types still come from the bag's own definitions."""
+    if reader.is2 or any(not c.digest for c in connections):
+        return reader.deserialize
+    key = tuple(sorted({(c.msgtype, c.digest) for c in connections}))
+    store = _TYPESTORES.setdefault(key, reader.typestore)
+    if len(_TYPESTORES) > 64:
+        _TYPESTORES.clear()
+    return store.deserialize_ros1
+
+
+def _scenario(path: str, msgs: List[Any], topic: str) -> Scenario:
+    text = msgs[0].data
+    if not text.strip():
+        raise MissingScenarioError(path, "%s is empty" % topic)
+    try:
+        return Scenario.from_yaml_text(text, source=topic)
+    except ConfigError as exc:
+        raise InvalidScenarioError(path, str(exc)) from None
+
+
+def _require_finite(path: str, values: np.ndarray, what: str) -> None:
+    if not np.all(np.isfinite(values)):
+        bad = np.argwhere(~np.isfinite(values.reshape(values.shape[0], -1)))[0, 0]
+        raise InvalidMessageError(path, "%s: non-finite value in message %d" % (what, bad))
+
+
+def _order(stamps: np.ndarray) -> np.ndarray:
+    """Indices sorting by stamp, keeping the first of equal stamps."""
+    order = np.argsort(stamps, kind="stable")
+    keep = np.ones(order.shape[0], dtype=bool)
+    keep[1:] = np.diff(stamps[order]) > 0
+    return order[keep]
+
+
+def _odometry(path: str, msgs: List[Any], topic: str) -> OdometryTrack:
+    values = np.empty((len(msgs), 5))
+    for i, m in enumerate(msgs):
+        p = m.pose.pose
+        q = p.orientation
+        values[i] = (stamp_seconds(m.header), p.position.x, p.position.y,
+                     math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)),
+                     m.twist.twist.linear.x)
+    _require_finite(path, values, topic)
+    values = values[_order(values[:, 0])]
+    return OdometryTrack(values[:, 0], values[:, 1:3].copy(), values[:, 3].copy(), values[:, 4].copy())
+
+
+def _crowd(path: str, msgs: List[Any], topic: str) -> CrowdTrack:
+    stamps = np.array([stamp_seconds(m.header) for m in msgs])
+    column: Dict[int, int] = {}
+    rows, cols, values = [], [], []
+    for i, m in enumerate(msgs):
+        for agent in m.agents:
+            j = column.setdefault(int(agent.id), len(column))
+            position = agent.pose.position
+            rows.append(i)
+            cols.append(j)
+            values.append((position.x, position.y, agent.radius))
+    positions = np.full((len(msgs), len(column), 2), np.nan)
+    radii = np.zeros(len(column))
+    if values:
+        table = np.array(values, dtype=float)
+        if not np.all(np.isfinite(table[:, :2])):
+            k = int(np.flatnonzero(~np.all(np.isfinite(table[:, :2]), axis=1))[0])
+            pid = [a for a, c in column.items() if c == cols[k]][0]
+            raise InvalidMessageError(path, "%s: non-finite position of pedestrian %d at t=%.3f s"
+                                      % (topic, pid, stamps[rows[k]]))
+        positions[rows, cols] = table[:, :2]
+        radii[cols] = np.where(np.isfinite(table[:, 2]), table[:, 2], 0.0)  # the last radius seen per id
+    ids_unsorted = np.array(list(column), dtype=np.int64)
+    by_id = np.argsort(ids_unsorted, kind="stable")
+    order = _order(stamps)
+    return CrowdTrack(stamps[order], ids_unsorted[by_id], positions[order][:, by_id], radii[by_id])
+
+
+def _prediction_step(path: str, msg: Any, topic: str) -> PredictionStep:
+    stamp = stamp_seconds(msg.header)
+    agents = msg.predictions
+    n_m = 1
+    for p in agents:
+        modes, steps = len(p.weights), int(p.steps)
+        if modes < 1 or steps < 1 or p.means.size != modes * steps * 2 or p.covariances.size != modes * steps * 4:
+            raise InvalidMessageError(path, "%s at t=%.3f s: agent %d has %d weights, %d steps, %d means and %d "
+                                      "covariance values (expected N_m*T*2 and N_m*T*4)"
+                                      % (topic, stamp, p.id, modes, steps, p.means.size, p.covariances.size))
+        n_m = max(n_m, modes)
+    n = len(agents)
+    means = np.zeros((n, n_m, 2))
+    covariances = np.tile(np.eye(2), (n, n_m, 1, 1))  # padded modes: weight 0, a valid covariance
+    weights = np.zeros((n, n_m))
+    scalars = np.empty((n, 3))  # id, radius, dt
+    for o, p in enumerate(agents):
+        modes, steps = len(p.weights), int(p.steps)
+        means[o, :modes] = p.means.reshape(modes, steps, 2)[:, 0]
+        covariances[o, :modes] = p.covariances.reshape(modes, steps, 2, 2)[:, 0]
+        weights[o, :modes] = p.weights
+        scalars[o] = (p.id, p.radius, p.dt)
+    # as the planner does: an agent with a non-finite forecast (or dt <= 0) is left out and counted
+    valid = (np.all(np.isfinite(means.reshape(n, n_m * 2)), axis=1)
+             & np.all(np.isfinite(covariances.reshape(n, n_m * 4)), axis=1)
+             & np.all(np.isfinite(weights), axis=1) & np.all(np.isfinite(scalars), axis=1) & (scalars[:, 2] > 0))
+    dts = scalars[valid, 2]
+    if dts.size and float(np.max(dts) - np.min(dts)) > 1e-9:
+        raise InvalidMessageError(path, "%s at t=%.3f s: agents disagree on the step dt (%s)"
+                                  % (topic, stamp, sorted(set(dts.tolist()))))
+    return PredictionStep(stamp, float(dts[0]) if dts.size else float("nan"),
+                          np.array([agents[o].id for o in np.flatnonzero(valid)], dtype=np.int64),
+                          means[valid], covariances[valid], weights[valid], scalars[valid, 1],
+                          int(n - np.count_nonzero(valid)))
+
+
+def _status(msgs: List[Any]) -> StatusTrack:
+    planners: List[str] = []
+    for m in msgs:
+        if m.planner and m.planner not in planners:
+            planners.append(m.planner)
+    stamps = np.array([stamp_seconds(m.header) for m in msgs])
+    order = np.argsort(stamps, kind="stable")
+    compute = np.array([m.compute_time for m in msgs], dtype=float)
+    codes = np.array([m.status for m in msgs], dtype=np.int64)
+    return StatusTrack(stamps[order], compute[order], codes[order], planners)
