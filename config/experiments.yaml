@@ -1,0 +1,18 @@
+# The paper's comparison (Tables I and II) reproduced by scripts/run_paper_experiments (make experiments).
+# Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.evaluation.experiments). Paths relative to the working
+# directory, except scenarios and planner_config, which are looked up in config/ when not found there.
+runs: 100                    # runs per scenario x planner (paper: 100)
+seed: null                   # base seed, run i uses seed + i; null: each scenario's own seed
+jobs: 2                      # parallel run processes (0: one per CPU)
+planners: [dra_mppi, vanilla_mppi]
+scenarios:                   # Table I: 4, 8, 12 pedestrians uni-modal; Table II: 8 pedestrians multi-modal
+  - scenarios/corridor_4_unimodal.yaml
+  - scenarios/corridor_8_unimodal.yaml
+  - scenarios/corridor_12_unimodal.yaml
+  - scenarios/corridor_8_multimodal.yaml
+planner_config: null         # planner YAML; null: config/planner.yaml
+out: results/bags            # bags: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)
+results: RESULTS.md          # the report (tables, figures, commit, machine, date)
+plots: docs/results          # box plots and CSV tables referenced from the report (committed)
+seconds_per_run: 12.0        # estimate of one run's wall time in one process, for the time printed first
+clear_margin: 10.0           # "clearly higher" success rate in the report's checks: at least this many points

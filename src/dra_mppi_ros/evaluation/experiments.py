@@ -1,0 +1,534 @@
+"""``run_paper_experiments``: the paper's comparison (Tables I and II) with one command (``make experiments``).
+
+1. Runs ``runs`` headless closed-loop episodes per scenario x planner through the runner
+   (:func:`dra_mppi_ros.simulation.runner.run_task`, one bag per run), all configurations in one pool of
+   ``jobs`` processes, interleaved by run index so that a partial set covers every configuration evenly.
+   It prints a time estimate first and shows a progress bar. ``--skip-existing`` resumes: a complete bag
+   already there is not rerun (a truncated one, e.g. from an interrupted run, is).
+2. Scores every bag (:mod:`.scoring`) and writes the report (``RESULTS.md``): the tables in the paper's
+   layout, box plots and CSV tables (``docs/results/``), the paper's figures for comparison, checks of the
+   expected shape, runner-vs-scorer agreement, and the commit, machine and date.
+
+``--score-only`` skips step 1 (re-score existing bags). Parameters: ``config/experiments.yaml``.
+Exit status: 0 when every run finished and every bag was scored, 1 otherwise, 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import multiprocessing
+import os
+import platform
+import subprocess
+import sys
+import time
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+from dra_mppi_ros.configuration import ConfigError, Field, Schema, load_validated
+from dra_mppi_ros.evaluation.aggregate import GroupSummary, summarize
+from dra_mppi_ros.evaluation.config import load_scoring_config
+from dra_mppi_ros.evaluation.metrics import RunScore
+from dra_mppi_ros.evaluation.paper_reference import PAPER_TABLES, paper_cells
+from dra_mppi_ros.evaluation.plots import box_plots
+from dra_mppi_ros.evaluation.scoring import score_bags
+from dra_mppi_ros.evaluation.tables import (
+    MODEL_TITLES,
+    PAPER_COLUMNS,
+    markdown_report,
+    method_label,
+    paper_rows,
+    runs_csv,
+    summary_csv,
+)
+from dra_mppi_ros.simulation.config_files import config_path
+from dra_mppi_ros.simulation.scenario import Scenario
+
+EXPERIMENTS_SCHEMA = Schema(
+    {
+        "runs": Field("int", 100, "runs per scenario x planner (paper: 100)", minimum=1),
+        "seed": Field("int", None, "base seed, run i uses seed + i; null: each scenario's seed", minimum=0,
+                      nullable=True),
+        "jobs": Field("int", 2, "parallel run processes (0: one per CPU)", minimum=0),
+        "planners": Field("list", ["dra_mppi", "vanilla_mppi"], "planner variants", item="str"),
+        "scenarios": Field("list", [
+            "scenarios/corridor_4_unimodal.yaml", "scenarios/corridor_8_unimodal.yaml",
+            "scenarios/corridor_12_unimodal.yaml", "scenarios/corridor_8_multimodal.yaml",
+        ], "scenario YAML files (relative to the working directory or config/)", item="str"),
+        "planner_config": Field("str", None, "planner YAML; null: config/planner.yaml", nullable=True),
+        "out": Field("str", "results/bags", "bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag"),
+        "results": Field("str", "RESULTS.md", "the report"),
+        "plots": Field("str", "docs/results", "box plots and CSV tables referenced from the report"),
+        "seconds_per_run": Field("float", 12.0, "one run's wall time in one process, for the first estimate",
+                                 minimum=0.0),
+        "clear_margin": Field("float", 10.0, "'clearly higher' success rate in the checks (points)", minimum=0.0),
+    }
+)
+
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def load_experiments_config(path: Optional[str] = None) -> Dict[str, Any]:
+    """``path``, else ``config/experiments.yaml``, validated; defaults when neither exists."""
+    if path is None:
+        try:
+            path = config_path("experiments.yaml")
+        except FileNotFoundError:
+            return EXPERIMENTS_SCHEMA.defaults()
+    return load_validated(path, EXPERIMENTS_SCHEMA)
+
+
+def resolve_config_file(name: str) -> str:
+    """``name`` as given when it exists, else ``config/<name>``, else ``config/scenarios/<name>[.yaml]``."""
+    candidates = [name, name + ".yaml"]
+    for candidate in candidates:
+        if os.path.isfile(candidate):
+            return candidate
+    for candidate in candidates + [os.path.join("scenarios", c) for c in candidates]:
+        try:
+            return config_path(candidate)
+        except FileNotFoundError:
+            continue
+    raise FileNotFoundError("scenario %r: no such file, nor in config/ or config/scenarios/" % name)
+
+
+def bag_is_complete(path: str) -> bool:
+    """True when ``path`` is a bag rosbags can open (its index was written: the run finished)."""
+    if not os.path.isfile(path):
+        return False
+    from rosbags.rosbag1 import Reader
+
+    try:
+        with Reader(path) as reader:
+            return reader.message_count > 0
+    except Exception:  # noqa: BLE001 - any failure to open means: not a complete bag
+        return False
+
+
+def bag_path(out: str, scenario: str, planner: str, index: int) -> str:
+    from dra_mppi_ros.simulation.runner import bag_name
+
+    return os.path.join(out, scenario, bag_name(scenario, planner, index))
+
+
+def plan_tasks(
+    scenarios: Sequence[Tuple[str, Scenario]],
+    planners: Sequence[str],
+    runs: int,
+    out: str,
+    seed: Optional[int],
+    planner_config: str,
+    skip_existing: bool,
+) -> Tuple[List[Dict[str, Any]], List[str], int]:
+    """(tasks to run, every expected bag path, number skipped). Tasks are ordered by run index, then
+    scenario, then planner; their fields are those of :func:`dra_mppi_ros.simulation.runner.run_task`."""
+    tasks, expected, skipped = [], [], 0
+    for index in range(runs):
+        for _, scenario in scenarios:
+            name = scenario.data["name"]
+            base = scenario.data["seed"] if seed is None else seed
+            for planner in planners:
+                path = bag_path(out, name, planner, index)
+                expected.append(path)
+                if skip_existing and bag_is_complete(path):
+                    skipped += 1
+                    continue
+                os.makedirs(os.path.dirname(path), exist_ok=True)
+                tasks.append(dict(scenario=scenario.data, planner_config=os.path.abspath(planner_config),
+                                  planner=planner, estimator=None, seed=base + index, index=index, bag_path=path))
+    return tasks, expected, skipped
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    try:
+        torch.set_num_interop_threads(1)
+    except RuntimeError:
+        pass
+
+
+def _run_task(task: Dict[str, Any]) -> Dict[str, Any]:
+    from dra_mppi_ros.simulation.runner import run_task
+
+    return run_task(task)
+
+
+def format_duration(seconds: float) -> str:
+    seconds = max(0.0, float(seconds))
+    if seconds < 90:
+        return "%.0f s" % seconds
+    if seconds < 5400:
+        return "%.0f min" % (seconds / 60.0)
+    return "%.1f h" % (seconds / 3600.0)
+
+
+def run_tasks(tasks: List[Dict[str, Any]], jobs: int, progress: bool = True) -> List[Dict[str, Any]]:
+    """Run ``tasks`` in ``jobs`` spawned processes with a progress bar; returns the runner's outcome dicts."""
+    from tqdm import tqdm
+
+    outcomes: List[Dict[str, Any]] = []
+    if not tasks:
+        return outcomes
+    jobs = max(1, min(jobs, len(tasks)))
+    bar = tqdm(total=len(tasks), desc="runs", unit="run", disable=not progress, file=sys.stderr)
+    pool = None
+    try:
+        if jobs == 1:
+            _init_worker()
+            results = map(_run_task, tasks)
+        else:
+            for var in _THREAD_VARIABLES:  # read by torch / BLAS at import in the spawned workers
+                os.environ[var] = "1"
+            pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker)
+            results = pool.imap_unordered(_run_task, tasks)
+        for result in results:
+            outcomes.append(result)
+            bar.update(1)
+            bar.set_postfix({k: sum(1 for o in outcomes if o["outcome"] == k)
+                             for k in ("success", "collision", "timeout", "failed")}, refresh=False)
+        if pool is not None:
+            pool.close()
+            pool.join()
+    except BaseException:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        raise
+    finally:
+        bar.close()
+    return outcomes
+
+
+def write_run_logs(out: str, outcomes: Sequence[Dict[str, Any]]) -> None:
+    """Merge ``outcomes`` into ``OUT/<scenario>/outcomes.jsonl`` (one line per planner and run) and append
+    failures with their tracebacks to ``OUT/failures.log``."""
+    by_scenario: Dict[str, List[Dict[str, Any]]] = {}
+    for o in outcomes:
+        by_scenario.setdefault(o["scenario"], []).append(o)
+    for scenario, rows in by_scenario.items():
+        path = os.path.join(out, scenario, "outcomes.jsonl")
+        merged = {(r["planner"], int(r["index"])): r for r in read_outcomes(path)}
+        merged.update({(r["planner"], int(r["index"])): r for r in rows})
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, "w") as stream:
+            for key in sorted(merged):
+                stream.write(json.dumps(merged[key], sort_keys=True) + "\n")
+    failures = [o for o in outcomes if o["outcome"] == "failed"]
+    if failures:
+        now = datetime.datetime.now().isoformat(timespec="seconds")
+        with open(os.path.join(out, "failures.log"), "a") as stream:
+            for f in failures:
+                stream.write("=== %s %s %s run %03d seed %d: %s\n%s\n" % (
+                    now, f["scenario"], f["planner"], f["index"], f["seed"], f["error"], f.get("traceback", "")))
+
+
+def read_outcomes(path: str) -> List[Dict[str, Any]]:
+    rows = []
+    if os.path.isfile(path):
+        with open(path) as stream:
+            for line in stream:
+                if line.strip():
+                    rows.append(json.loads(line))
+    return rows
+
+
+# ---- report ----------------------------------------------------------------------------------------------
+
+def git_commit(directory: str = ".") -> str:
+    """``<sha> (<subject>)``, with ``+ uncommitted changes`` when the work tree is dirty; ``unknown`` off git."""
+    try:
+        sha = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=directory, capture_output=True,
+                             text=True, check=True).stdout.strip()
+        subject = subprocess.run(["git", "log", "-1", "--format=%s"], cwd=directory, capture_output=True,
+                                 text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=directory,
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return "%s (%s)%s" % (sha, subject, " + uncommitted changes" if dirty else "")
+
+
+def machine_description() -> str:
+    """CPU model, cores, memory, OS, Python and torch versions."""
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as stream:
+            for line in stream:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    memory = ""
+    try:
+        with open("/proc/meminfo") as stream:
+            kib = int(stream.readline().split()[1])
+            memory = ", %.0f GiB RAM" % (kib / 2 ** 20)
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import torch
+
+        torch_version = "torch %s (%s)" % (torch.__version__, "CUDA" if torch.cuda.is_available() else "CPU")
+    except ImportError:  # pragma: no cover
+        torch_version = "torch missing"
+    return "%s, %d cores%s; %s; Python %s; %s" % (model, os.cpu_count() or 1, memory, platform.platform(),
+                                                 platform.python_version(), torch_version)
+
+
+def paper_comparison(summaries: Sequence[GroupSummary]) -> str:
+    """Our rows next to the paper's, per model, in the tables' columns."""
+    blocks = []
+    for model in ("unimodal", "multimodal"):
+        rows, previous = [], None
+        for s in (s for s in summaries if s.model == model):
+            ours = paper_rows([s])[0]
+            rows.append([str(s.pedestrians) if s.pedestrians != previous else "",
+                         method_label(s.planner) + " (this run)"] + ours[2:])
+            previous = s.pedestrians
+            reference = PAPER_TABLES.get((model, s.pedestrians, s.planner))
+            if reference is not None:
+                rows.append(["", method_label(s.planner) + " (paper)"] + list(paper_cells(reference)))
+        if rows:
+            lines = ["| " + " | ".join(PAPER_COLUMNS) + " |", "|" + "---|" * len(PAPER_COLUMNS)]
+            lines += ["| " + " | ".join(r) + " |" for r in rows]
+            blocks.append("**%s**\n\n%s" % (MODEL_TITLES.get(model, model), "\n".join(lines)))
+    return "\n\n".join(blocks)
+
+
+def shape_checks(summaries: Sequence[GroupSummary], margin: float) -> List[str]:
+    """The expected shape of issue 7, one line per check with its measured values."""
+    lines = []
+    dra = [s for s in summaries if s.planner == "dra_mppi"]
+    if dra:
+        for s in dra:
+            ok_sr = s.success_rate >= 98.0
+            ok_cp = not math.isnan(s.max_cp.mean) and s.max_cp.mean <= 0.05
+            lines.append("- %s, %d pedestrians: DRA-MPPI SR %.0f %% (expected >= 98 %%) %s; mean max CP %.3f "
+                         "(expected <= 0.05) %s" % (s.model, s.pedestrians, s.success_rate,
+                                                    "PASS" if ok_sr else "MISS", s.max_cp.mean,
+                                                    "PASS" if ok_cp else "MISS"))
+    for s in dra:
+        if s.model != "unimodal" or s.pedestrians not in (8, 12):
+            continue
+        vanilla = [v for v in summaries if v.planner == "vanilla_mppi" and v.model == s.model
+                   and v.pedestrians == s.pedestrians]
+        if vanilla:
+            gap = s.success_rate - vanilla[0].success_rate
+            lines.append("- %s, %d pedestrians: DRA-MPPI SR %.0f %% vs Vanilla MPPI %.0f %%: %+.0f points "
+                         "(expected clearly higher, >= %g) %s" % (s.model, s.pedestrians, s.success_rate,
+                                                                   vanilla[0].success_rate, gap, margin,
+                                                                   "PASS" if gap >= margin else "MISS"))
+    return lines
+
+
+def runner_agreement(scores: Sequence[RunScore], out: str) -> Tuple[int, List[str]]:
+    """Compare the scorer's outcome with the runner's own (``outcomes.jsonl``): (runs compared, mismatches)."""
+    runner: Dict[str, Dict[str, Any]] = {}
+    for scenario in {s.scenario for s in scores if not s.failed}:
+        for row in read_outcomes(os.path.join(out, scenario, "outcomes.jsonl")):
+            runner[os.path.abspath(row.get("bag_path", ""))] = row
+    compared, mismatches = 0, []
+    for s in scores:
+        row = runner.get(os.path.abspath(s.file))
+        if s.failed or row is None:
+            continue
+        compared += 1
+        problems = []
+        if row["outcome"] != s.outcome:
+            problems.append("outcome %s vs %s" % (row["outcome"], s.outcome))
+        if row.get("goal_time") is not None and s.reached_goal and abs(row["goal_time"] - s.task_duration) > 1e-6:
+            problems.append("goal time %.3f vs %.3f s" % (row["goal_time"], s.task_duration))
+        if row.get("first_collision_id") is not None and row["first_collision_id"] != s.collision_pedestrian:
+            problems.append("first collision with %s vs %s" % (row["first_collision_id"], s.collision_pedestrian))
+        if problems:
+            mismatches.append("- %s: runner vs scorer: %s" % (s.file, "; ".join(problems)))
+    return compared, mismatches
+
+
+def write_report(
+    path: str,
+    plots_dir: str,
+    scores: Sequence[RunScore],
+    summaries: Sequence[GroupSummary],
+    scoring_config: Dict[str, Any],
+    settings: Dict[str, Any],
+) -> List[str]:
+    """Write the markdown report to ``path``, plots and CSV tables under ``plots_dir``; returns files written."""
+    os.makedirs(plots_dir, exist_ok=True)
+    report_dir = os.path.dirname(os.path.abspath(path))
+    written = box_plots(summaries, plots_dir, float(scoring_config["cp_threshold"]))
+    for name, text in (("summary.csv", summary_csv(summaries)), ("runs.csv", runs_csv(scores))):
+        csv_path = os.path.join(plots_dir, name)
+        with open(csv_path, "w") as stream:
+            stream.write(text)
+        written.append(csv_path)
+    errors = [s for s in scores if s.failed]
+    compared, mismatches = runner_agreement(scores, settings["out"])
+    relative = [os.path.relpath(p, report_dir) for p in written]
+    figures = "\n\n".join("![%s](%s)" % (os.path.splitext(os.path.basename(p))[0].replace("_", " "), p)
+                          for p in relative if p.endswith(".png"))
+    lines = [
+        "# Results: the paper's comparison to baselines (Tables I and II)",
+        "",
+        "Generated by `scripts/run_paper_experiments` (`make experiments`); every number below is measured "
+        "from the recorded bags by the offline scorer (`scripts/score_bags`).",
+        "",
+        "- Date: %s" % settings["date"],
+        "- Commit: %s" % settings["commit"],
+        "- Machine: %s" % settings["machine"],
+        "- Runs: %d per scenario x planner (base seed %s, run i uses seed + i), %d processes; %d runs executed "
+        "now, %d reused (`--skip-existing`)" % (settings["runs"], settings["seed"], settings["jobs"],
+                                                settings["executed"], settings["skipped"]),
+        "- Wall time: runs %s, scoring %s" % (format_duration(settings["run_seconds"]),
+                                             format_duration(settings["score_seconds"])),
+        "- Command: `%s`" % settings["command"],
+        "- Tables as CSV: %s" % ", ".join("[%s](%s)" % (os.path.basename(p), p) for p in relative
+                                          if p.endswith(".csv")),
+        "",
+        markdown_report(summaries, errors, float(scoring_config["personal_space"])).rstrip(),
+        "",
+        "## Figures",
+        "",
+        figures or "No figures (no scored runs).",
+        "",
+        "## Compared with the paper",
+        "",
+        "The paper's runtimes are on an RTX 2080 GPU; its Vanilla MPPI CP is not reported. Here the CP of "
+        "every planner is computed a posteriori from its bags with the same definition.",
+        "",
+        paper_comparison(summaries) or "No rows.",
+        "",
+        "## Expected shape (issue 7)",
+        "",
+        "\n".join(shape_checks(summaries, float(settings["clear_margin"]))) or "No DRA-MPPI runs.",
+        "",
+        "## Runner and scorer agree",
+        "",
+        "%d runs compared (outcome, goal time, first collided pedestrian): %s" % (
+            compared, "all agree." if not mismatches else "%d disagree:\n\n%s" % (len(mismatches),
+                                                                               "\n".join(mismatches))),
+        "",
+        "## Definitions",
+        "",
+        "- Task duration: first `/odom` stamp to the first sample at the end of the corridor "
+        "(`Scenario.goal_reached`), over the runs that reached it (with or without collision).",
+        "- Velocity: path length / task duration, same runs.",
+        "- CP: per run, the maximum over control steps of the exact joint collision probability of the robot's "
+        "actual position one prediction step later against the forecast published at that step; mean (std) "
+        "over all runs.",
+        "- SR: runs that reached the goal within the timeout without any collision (centre distance below "
+        "r_robot + r_ped at a simulator step), in %.",
+        "- Runtime: `PlannerStatus.compute_time`, pooled over all planner steps of all runs.",
+        "- Details: see `dra_mppi_ros.evaluation.metrics` and `dra_mppi_ros.evaluation.aggregate`.",
+        "",
+    ]
+    with open(path, "w") as stream:
+        stream.write("\n".join(lines))
+    return [path] + written
+
+
+# ---- command line ------------------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="run_paper_experiments",
+        description="Run the paper's comparison (100 runs each of 4/8/12 pedestrians uni-modal and 8 multi-modal, "
+                    "dra_mppi and vanilla_mppi), score the bags and write RESULTS.md.",
+    )
+    parser.add_argument("--config", help="experiments YAML (default config/experiments.yaml)")
+    parser.add_argument("--runs", type=int, help="runs per scenario x planner (default: config, 100)")
+    parser.add_argument("--jobs", type=int, help="parallel processes (default: config, 2; 0: one per CPU)")
+    parser.add_argument("--out", help="bag folder (default: config, results/bags)")
+    parser.add_argument("--results", help="report file (default: config, RESULTS.md)")
+    parser.add_argument("--plots", help="folder for plots and CSV tables (default: config, docs/results)")
+    parser.add_argument("--seed", type=int, help="base seed (default: config; null: each scenario's seed)")
+    parser.add_argument("--planners", help="comma-separated planners (default: config)")
+    parser.add_argument("--scenarios", help="comma-separated scenario names or files (default: config)")
+    parser.add_argument("--skip-existing", action="store_true", help="do not rerun runs whose bag is complete")
+    parser.add_argument("--score-only", action="store_true", help="do not run; score the existing bags")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return parser
+
+
+def _split(text: Optional[str]) -> Optional[List[str]]:
+    return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    try:
+        config = load_experiments_config(args.config)
+        for key in ("runs", "jobs", "out", "results", "plots", "seed"):
+            if getattr(args, key) is not None:
+                config[key] = getattr(args, key)
+        config["planners"] = _split(args.planners) or config["planners"]
+        config["scenarios"] = _split(args.scenarios) or config["scenarios"]
+        config = EXPERIMENTS_SCHEMA.validate(config, source="run_paper_experiments")
+        jobs = config["jobs"] or os.cpu_count() or 1
+        scenarios = [(p, Scenario.from_yaml(p)) for p in (resolve_config_file(s) for s in config["scenarios"])]
+        names = [s.data["name"] for _, s in scenarios]
+        if len(set(names)) != len(names):
+            raise ConfigError("scenarios: two scenarios share a name (%s); bags would collide" % ", ".join(names))
+        planner_config = config["planner_config"] or config_path("planner.yaml")
+        scoring_config = load_scoring_config()
+        if not args.score_only:
+            from dra_mppi_ros.simulation.closed_loop import planner_config_for
+            from dra_mppi_ros.simulation.runner import PLANNER_CHOICES
+
+            for planner in config["planners"]:
+                if planner not in PLANNER_CHOICES:
+                    raise ConfigError("planners: %r is not one of %s" % (planner, ", ".join(PLANNER_CHOICES)))
+                for _, scenario in scenarios:  # fail fast on a bad planner config, before any process starts
+                    planner_config_for(scenario, planner_config, planner, None)
+    except (ConfigError, FileNotFoundError) as exc:
+        print("run_paper_experiments: error: %s" % exc, file=sys.stderr)
+        return 2
+
+    tasks, expected, skipped = plan_tasks(scenarios, config["planners"], config["runs"], config["out"],
+                                          config["seed"], planner_config,
+                                          args.skip_existing and not args.score_only)
+    run_seconds = 0.0
+    outcomes: List[Dict[str, Any]] = []
+    if not args.score_only:
+        estimate = len(tasks) * config["seconds_per_run"] / max(1, min(jobs, len(tasks) or 1))
+        print("run_paper_experiments: %d runs (%d scenarios x %d planners x %d), %d already there; %d to run in %d "
+              "processes: about %s (at %.0f s per run and process; the progress bar refines it)"
+              % (len(expected), len(scenarios), len(config["planners"]), config["runs"], skipped, len(tasks), jobs,
+                 format_duration(estimate), config["seconds_per_run"]), file=sys.stderr)
+        began = time.perf_counter()
+        outcomes = run_tasks(tasks, jobs, progress=not args.no_progress)
+        run_seconds = time.perf_counter() - began
+        write_run_logs(config["out"], outcomes)
+    failed_runs = [o for o in outcomes if o["outcome"] == "failed"]
+
+    began = time.perf_counter()
+    scores = score_bags(expected, scoring_config, jobs=jobs, progress=not args.no_progress)
+    score_seconds = time.perf_counter() - began
+    summaries = summarize(scores, config["planners"])
+    settings = dict(
+        date=datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+        commit=git_commit(), machine=machine_description(), runs=config["runs"],
+        seed=config["seed"] if config["seed"] is not None else "of each scenario", jobs=jobs,
+        executed=len(outcomes), skipped=skipped, run_seconds=run_seconds, score_seconds=score_seconds,
+        command="run_paper_experiments " + " ".join(argv), out=config["out"], clear_margin=config["clear_margin"],
+    )
+    written = write_report(config["results"], config["plots"], scores, summaries, scoring_config, settings)
+    errors = [s for s in scores if s.failed]
+    print("run_paper_experiments: %d runs executed (%d failed) in %s, %d bags scored (%d errors) in %s; wrote %s"
+          % (len(outcomes), len(failed_runs), format_duration(run_seconds), len(scores) - len(errors), len(errors),
+             format_duration(score_seconds), ", ".join(written)), file=sys.stderr)
+    if failed_runs:
+        print("run_paper_experiments: failed runs' tracebacks are in %s"
+              % os.path.join(config["out"], "failures.log"), file=sys.stderr)
+    return 1 if failed_runs or errors else 0
+
+
+def run() -> None:
+    """Entry point of ``scripts/run_paper_experiments``."""
+    sys.exit(main())
