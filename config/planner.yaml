@@ -42,12 +42,14 @@ mppi:
   beta_decrease: 0.9       # beta *= 0.9 while eta > eta_max
   beta_increase: 1.2       # beta *= 1.2 while eta < eta_min
   beta_updates_per_step: 5 # 1: the paper's single update per iteration
+  fallback_to_best: true   # averaged plan over sigma but the best sample is not: apply the best sample
 
 cost:
   v_ref: 2.0               # m/s (paper)
   progress: 4.0            # per metre of progress along the path over the horizon (negative cost)
   lateral: 1.0             # per m^2 of lateral deviation, per step
   speed: 2.0               # per m/s of |v - v_ref|, per step
+  overspeed: 10.0          # per m/s above robot.v_max, per step (samples only; 0: hard clamp in the samples)
   rotation: 0.5            # per rad/s of |omega|, per step
   risk_soft: 200.0         # omega_soft, times CP, per step
   risk_hard: 1000.0        # omega_hard, per step with CP > sigma

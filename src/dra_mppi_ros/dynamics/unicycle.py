@@ -10,7 +10,8 @@ The same model serves the planner (batched torch rollouts over K samples) and th
 - heading and position use the trapezoid / mid-point rule:
   ``psi' = psi + (omega + omega') / 2 * dt``,
   ``x' = x + (v + v') / 2 * cos((psi + psi') / 2) * dt`` (likewise ``y`` with ``sin``),
-  second-order accurate, exact for straight motion and for constant ``omega`` at constant ``v``.
+  second-order accurate in ``dt`` (exact heading for piecewise-constant accelerations, exact
+  position for straight motion).
 
 The command sent to a robot is the velocity set-point ``(v, omega)`` reached after one step;
 :meth:`UnicycleModel.track_velocity_command` is how a plant follows such a set-point.
@@ -19,7 +20,7 @@ The command sent to a robot is the velocity set-point ``(v, omega)`` reached aft
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Tuple, Union
+from typing import Any, Mapping, Optional, Tuple, Union
 
 import numpy as np
 import torch
@@ -94,9 +95,10 @@ class UnicycleModel:
             )
         return self._step_numpy(state_np, control_np, dt)
 
-    def _bounded_rates(self, v, omega, a, alpha, dt, lib):
+    def _bounded_rates(self, v, omega, a, alpha, dt, lib, v_max=None):
         """Next ``(v, omega)`` after applying ``(a, alpha)`` within all bounds (numpy or torch ``lib``)."""
         lim = self.limits
+        v_max = lim.v_max if v_max is None else v_max
         # Range of v' reachable within the acceleration bounds, then intersected with the speed bounds
         # (projected into the reachable range when the state is already outside them).
         v_lo, v_hi = v + lim.a_min * dt, v + lim.a_max * dt
@@ -107,7 +109,7 @@ class UnicycleModel:
             v_next = torch.minimum(torch.maximum(v_next, v_lo), v_hi)
             omega_next = torch.minimum(torch.maximum(omega_next, w_lo), w_hi)
             v_cap_lo = torch.minimum(torch.clamp(v_lo, min=lim.v_min), v_hi)
-            v_cap_hi = torch.maximum(torch.clamp(v_hi, max=lim.v_max), v_lo)
+            v_cap_hi = torch.maximum(torch.clamp(v_hi, max=v_max), v_lo)
             w_cap_lo = torch.minimum(torch.clamp(w_lo, min=-lim.omega_max), w_hi)
             w_cap_hi = torch.maximum(torch.clamp(w_hi, max=lim.omega_max), w_lo)
             v_next = torch.minimum(torch.maximum(v_next, v_cap_lo), v_cap_hi)
@@ -116,7 +118,7 @@ class UnicycleModel:
             v_next = np.clip(v_next, v_lo, v_hi)
             omega_next = np.clip(omega_next, w_lo, w_hi)
             v_cap_lo = np.minimum(np.maximum(v_lo, lim.v_min), v_hi)
-            v_cap_hi = np.maximum(np.minimum(v_hi, lim.v_max), v_lo)
+            v_cap_hi = np.maximum(np.minimum(v_hi, v_max), v_lo)
             w_cap_lo = np.minimum(np.maximum(w_lo, -lim.omega_max), w_hi)
             w_cap_hi = np.maximum(np.minimum(w_hi, lim.omega_max), w_lo)
             v_next = np.minimum(np.maximum(v_next, v_cap_lo), v_cap_hi)
@@ -159,10 +161,13 @@ class UnicycleModel:
         )
 
     # ------------------------------------------------------------------ batched rollout
-    def rollout(self, state: torch.Tensor, controls: torch.Tensor, dt: float) -> Tuple[torch.Tensor, torch.Tensor]:
+    def rollout(
+        self, state: torch.Tensor, controls: torch.Tensor, dt: float, speed_limit: Optional[float] = None
+    ) -> Tuple[torch.Tensor, torch.Tensor]:
         """Roll K control sequences out from one (or K) initial states.
 
-        ``state`` [5] or [K, 5]; ``controls`` [K, T, 2] (requested accelerations).
+        ``state`` [5] or [K, 5]; ``controls`` [K, T, 2] (requested accelerations); ``speed_limit``
+        replaces ``v_max`` for this rollout (the planner's samples use a soft limit, see planning).
         Returns ``(states [K, T+1, 5], applied [K, T, 2])``: ``states[:, 0]`` is the initial state,
         ``applied`` the accelerations actually realised after all bounds (what the states follow).
         Only ``v`` and ``omega`` are integrated step by step (two clamps per step); heading and
@@ -175,10 +180,9 @@ class UnicycleModel:
         if state.dim() == 1:
             state = state.unsqueeze(0).expand(k, 5)
         lim = self.limits
+        v_max = lim.v_max if speed_limit is None else float(speed_limit)
         v0, w0 = state[:, STATE_V], state[:, STATE_OMEGA]
-        inside = bool(
-            (v0 >= lim.v_min).all() and (v0 <= lim.v_max).all() and (w0.abs() <= lim.omega_max).all()
-        )
+        inside = bool((v0 >= lim.v_min).all() and (v0 <= v_max).all() and (w0.abs() <= lim.omega_max).all())
         accel = controls[..., CONTROL_A].clamp(lim.a_min, lim.a_max) * dt
         yaw_accel = controls[..., CONTROL_ALPHA].clamp(-lim.alpha_max, lim.alpha_max) * dt
         v_seq = torch.empty((k, steps + 1), dtype=controls.dtype, device=controls.device)
@@ -189,14 +193,14 @@ class UnicycleModel:
             # Inductively every v_t stays inside the bounds, so one clamp per step is exact.
             v, w = v0, w0
             for t in range(steps):
-                v = torch.clamp(v + accel[:, t], lim.v_min, lim.v_max)
+                v = torch.clamp(v + accel[:, t], lim.v_min, v_max)
                 w = torch.clamp(w + yaw_accel[:, t], -lim.omega_max, lim.omega_max)
                 v_seq[:, t + 1] = v
                 w_seq[:, t + 1] = w
         else:
             v, w = v0, w0
             for t in range(steps):
-                v, w = self._bounded_rates(v, w, accel[:, t] / dt, yaw_accel[:, t] / dt, dt, torch)
+                v, w = self._bounded_rates(v, w, accel[:, t] / dt, yaw_accel[:, t] / dt, dt, torch, v_max)
                 v_seq[:, t + 1] = v
                 w_seq[:, t + 1] = w
         psi_inc = 0.5 * (w_seq[:, :-1] + w_seq[:, 1:]) * dt

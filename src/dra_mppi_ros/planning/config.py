@@ -52,6 +52,10 @@ MPPI_SCHEMA = Schema(
         "beta_updates_per_step": Field(
             "int", 5, "beta updates per control step on the current costs (1: once per step, as the paper)", minimum=1
         ),
+        "fallback_to_best": Field(
+            "bool", True, "when the averaged plan violates the safety criterion (CP > sigma; vanilla: overlap) and "
+            "the lowest-cost sample does not, apply that sample instead (false: always the average, as the paper)"
+        ),
     },
     doc="Importance weights and the online temperature update.",
 )
@@ -64,6 +68,8 @@ COST_SCHEMA = Schema(
         "lateral": Field("float", 1.0, "weight of the squared lateral deviation from the path, per step [1/m^2]",
                          minimum=0.0),
         "speed": Field("float", 2.0, "weight of |v - v_ref| per step [s/m]", minimum=0.0),
+        "overspeed": Field("float", 10.0, "per m/s above robot.v_max per step; > 0 makes v_max soft in the samples "
+                           "(the plan itself is always clamped), 0 clamps the samples", minimum=0.0),
         "rotation": Field("float", 0.5, "weight of |omega| per step [s/rad]", minimum=0.0),
         "risk_soft": Field("float", 200.0, "weight of the collision probability per step (omega_soft)", minimum=0.0),
         "risk_hard": Field("float", 1000.0, "cost per step with CP above the threshold (omega_hard)", minimum=0.0),

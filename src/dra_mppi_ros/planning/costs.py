@@ -22,7 +22,7 @@ def tracking_cost(
     lateral_weight: float,
     segments: Optional[torch.Tensor] = None,
     target_s: Optional[float] = None,
-) -> Tuple[torch.Tensor, torch.Tensor]:
+) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``C_tracking`` = progress * shortfall + lateral * sum_t d_t^2, and the remaining path per step.
 
     ``positions`` [K, T, 2]; ``start_s`` arc length of the current position [m]; arc lengths are capped at
@@ -32,16 +32,17 @@ def tracking_cost(
     term alone sets the cruise speed. (A plain ``-(s_T - s_0)`` reward, used when ``target_s`` is None,
     is linear in the speeds; MPPI's softmin smooths the ``|v - v_ref|`` kink, and the linear reward then
     shifts the cruise speed above ``v_ref``.)
-    Returns ``(cost [K], remaining [K, T])`` where ``remaining`` is the path left to the goal per step [m].
+    Returns ``(cost [K], remaining [K, T], tangent [K, T, 2])``: the path left to the goal per step [m]
+    and the unit path direction at each step's projection.
     """
-    s, lateral = path.project(positions, segments)
+    s, lateral, tangent = path.project(positions, segments)
     s = torch.clamp(s, max=path.goal_s)
     if target_s is None:
         shortfall = -(s[:, -1] - start_s)
     else:
         shortfall = torch.clamp(min(target_s, path.goal_s) - s[:, -1], min=0.0)
     cost = progress_weight * shortfall + lateral_weight * (lateral * lateral).sum(dim=1)
-    return cost, path.goal_s - s
+    return cost, path.goal_s - s, tangent
 
 
 def reference_speed(remaining: torch.Tensor, v_ref: float, goal_decel: float) -> torch.Tensor:
@@ -51,8 +52,17 @@ def reference_speed(remaining: torch.Tensor, v_ref: float, goal_decel: float) ->
     return torch.clamp(torch.sqrt(2.0 * goal_decel * remaining.clamp_min(0.0)), max=v_ref)
 
 
+def along_path_speed(speed: torch.Tensor, heading: torch.Tensor, tangent: torch.Tensor) -> torch.Tensor:
+    """Signed speed along the path ``v cos(psi - path direction)`` [K, T]: speed, heading [K, T], tangent [K, T, 2]."""
+    return speed * (torch.cos(heading) * tangent[..., 0] + torch.sin(heading) * tangent[..., 1])
+
+
 def speed_cost(velocity: torch.Tensor, v_ref, weight: float) -> torch.Tensor:
-    """``C_speed`` = weight * sum_t |v_t - v_ref_t|; ``velocity`` [K, T], ``v_ref`` float or [K, T]."""
+    """``C_speed`` = weight * sum_t |v_t - v_ref_t|; ``velocity`` [K, T], ``v_ref`` float or [K, T].
+
+    The planner passes the speed along the path (:func:`along_path_speed`), so that turning round or
+    driving across the path does not count as keeping the reference speed.
+    """
     return weight * (velocity - v_ref).abs().sum(dim=1)
 
 

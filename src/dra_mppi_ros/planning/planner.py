@@ -31,6 +31,7 @@ from dra_mppi_ros.planning.agents import PlanningAgents, empty_agents, prepare_a
 from dra_mppi_ros.planning.config import merge_config, validate_planner_config
 from dra_mppi_ros.planning.costs import (
     Walls,
+    along_path_speed,
     clearance_to_agents,
     proximity_cost,
     reference_speed,
@@ -51,7 +52,7 @@ from dra_mppi_ros.planning.result import (
     PlanResult,
 )
 from dra_mppi_ros.sampling import HaltonSplineNoise
-from dra_mppi_ros.types import STATE_OMEGA, STATE_V, MixturePrediction
+from dra_mppi_ros.types import STATE_OMEGA, STATE_PSI, STATE_V, MixturePrediction
 
 #: ``estimator_factory(method, device=, dtype=, n_mc=, seed=)`` -> callable
 #: ``(positions [K, T, 2], means, covariances, weights, radius) -> cp [K, T]`` (see dra_mppi_ros.risk).
@@ -107,12 +108,16 @@ class MppiPlanner:
             dtype=self.dtype,
         )
         m = cfg["mppi"]
+        self._fallback_to_best = m["fallback_to_best"]
         self.temperature = TemperatureAdapter(
             beta=m["beta_init"], eta_min=m["eta_min"], eta_max=m["eta_max"], decrease=m["beta_decrease"],
             increase=m["beta_increase"], beta_min=m["beta_min"], beta_max=m["beta_max"],
             updates_per_step=m["beta_updates_per_step"],
         )
         self.weights = cfg["cost"]
+        # Samples may exceed v_max (paying ``overspeed``): a hard clamp would make every sample that tries
+        # to speed up cheap (its excursion is cut off) and bias the weighted average above v_ref.
+        self._sample_speed_limit = None if self.weights["overspeed"] <= 0.0 else float("inf")
         bound = cfg["boundary"]
         self.set_boundary(bound["y_min"], bound["y_max"], bound["segments"], bound["margin"])
         ref = cfg["reference"]
@@ -180,14 +185,16 @@ class MppiPlanner:
         return self.model.step(state, control, self.dt)[[STATE_V, STATE_OMEGA]]
 
     # ------------------------------------------------------------------ agent term (per variant)
-    def _agent_cost(self, positions: torch.Tensor, agents: PlanningAgents):
-        """``(cost [K], over [K] bool)`` of the agent term for rollout positions [K, T, 2]."""
-        zeros = torch.zeros(positions.shape[0], dtype=positions.dtype, device=positions.device)
-        return zeros, torch.zeros(positions.shape[0], dtype=torch.bool, device=positions.device)
+    def _agent_terms(self, positions: torch.Tensor, agents: PlanningAgents, for_plan: bool):
+        """The agent cost term for rollout positions [K, T, 2].
 
-    def _plan_cp(self, positions: torch.Tensor, agents: PlanningAgents) -> Optional[np.ndarray]:
-        """Joint CP [T] of the plan's positions [1, T, 2] (None when the variant does not compute one)."""
-        return None
+        Returns ``(cost [K], over [K] bool, cp [K, T] or None)``: ``over`` marks rollouts that violate the
+        variant's safety criterion (CP > sigma at some step; overlap with a mean agent for vanilla MPPI);
+        ``for_plan`` selects the estimator kept for the applied plan.
+        """
+        k = positions.shape[0]
+        zeros = torch.zeros(k, dtype=positions.dtype, device=positions.device)
+        return zeros, torch.zeros(k, dtype=torch.bool, device=positions.device), None
 
     # ------------------------------------------------------------------ the step
     def plan(
@@ -232,31 +239,54 @@ class MppiPlanner:
         w = self.weights
         positions = states[:, 1:, :2]
         target = start_s + w["v_ref"] * self.horizon * self.dt
-        cost, remaining = tracking_cost(positions, self.path, start_s, w["progress"], w["lateral"], segments, target)
+        cost, remaining, tangent = tracking_cost(
+            positions, self.path, start_s, w["progress"], w["lateral"], segments, target
+        )
         v_ref = reference_speed(remaining, w["v_ref"], w["goal_decel"])
-        cost = cost + speed_cost(states[:, 1:, STATE_V], v_ref, w["speed"])
+        v_along = along_path_speed(states[:, 1:, STATE_V], states[:, 1:, STATE_PSI], tangent)
+        cost = cost + speed_cost(v_along, v_ref, w["speed"])
         cost = cost + rotation_cost(states[:, 1:, STATE_OMEGA], w["rotation"])
+        if w["overspeed"] > 0.0:
+            excess = (states[:, 1:, STATE_V] - self.model.limits.v_max).clamp_min(0.0)
+            cost = cost + w["overspeed"] * excess.sum(dim=1)
         return cost + wall_cost(positions, self.walls, w["wall_hard"], w["wall_soft"])
+
+    def _rollout_plan(self, state_t: torch.Tensor, controls: torch.Tensor, agents: PlanningAgents):
+        """Roll one control sequence [T, 2] out within the hard bounds and evaluate its agent term.
+
+        Returns ``(states [1, T+1, 5], realised controls [T, 2], over: bool, cp [T] numpy or None)``.
+        """
+        plan_states, plan_applied = self.model.rollout(state_t, controls.unsqueeze(0), self.dt)
+        _, over, cp = self._agent_terms(plan_states[:, 1:, :2].contiguous(), agents, for_plan=True)
+        cp_np = None if cp is None else cp[0].detach().cpu().numpy().astype(float)
+        return plan_states, plan_applied[0], bool(over[0]), cp_np
 
     def _mppi_step(self, state: np.ndarray, agents: PlanningAgents, start: float) -> PlanResult:
         state_t = torch.as_tensor(state, dtype=self.dtype, device=self.device)
         controls = self._sample_controls(state)
-        states, applied = self.model.rollout(state_t, controls, self.dt)
+        states, applied = self.model.rollout(state_t, controls, self.dt, speed_limit=self._sample_speed_limit)
         positions = states[:, 1:, :2].contiguous()
         start_s, _ = self.path.project_point(state[:2])
         segments = self.path.segment_window(state[:2], self._reach)
         costs = self._costs(states, start_s, segments)
-        agent_cost, over = self._agent_cost(positions, agents)
+        agent_cost, over, _ = self._agent_terms(positions, agents, for_plan=False)
         costs = sanitize_costs(costs + agent_cost)
         weights, eta, rho = self.temperature.weights(costs)
-        plan_controls = weighted_controls(weights, applied)
-        plan_states, plan_applied = self.model.rollout(state_t, plan_controls.unsqueeze(0), self.dt)
-        plan_controls = plan_applied[0]
-        cp = self._plan_cp(plan_states[:, 1:, :2].contiguous(), agents)
+        n_top = min(self.config["top_samples"], costs.shape[0])
+        top_costs, top_idx = torch.topk(costs, max(n_top, 1), largest=False)
+        best = int(top_idx[0])
+        plan_states, plan_controls, plan_over, cp = self._rollout_plan(
+            state_t, weighted_controls(weights, applied), agents
+        )
+        used_best = False
+        if self._fallback_to_best and plan_over and not bool(over[best]):
+            # The average of samples passing an agent on either side can run through it (paper, Remark);
+            # the lowest-cost sample, which respects the threshold, is the plan instead.
+            plan_states, plan_controls, plan_over, cp = self._rollout_plan(state_t, applied[best], agents)
+            used_best = True
         self._warm = shift_controls(plan_controls)
         self.steps += 1
-        n_top = min(self.config["top_samples"], costs.shape[0])
-        top_costs, top_idx = torch.topk(costs, n_top, largest=False) if n_top else (costs[:0], costs[:0].long())
+        top_costs, top_idx = top_costs[:n_top], top_idx[:n_top]
         command = plan_states[0, 1, [STATE_V, STATE_OMEGA]].detach().cpu().numpy().astype(float)
         diag = PlanDiagnostics(
             planner=self.name, estimator=self.estimator_name, beta=float(self.temperature.beta), eta=eta,
@@ -269,12 +299,13 @@ class MppiPlanner:
             diag.cp_max = float(cp.max())
             diag.steps_over_threshold = int((cp > self.threshold).sum())
         status, reason = STATUS_OK, "ok"
-        best = int(top_idx[0]) if n_top else int(torch.argmin(costs))
         if self._use_brake and best == self.num_noise_samples:
             status, reason = STATUS_BRAKING, "the braking sample has the lowest cost"
         if diag.num_samples and diag.samples_over_threshold == diag.num_samples:
             reason = "every sample exceeds the risk threshold: plan minimises it"
-        elif diag.steps_over_threshold:
+        elif used_best:
+            reason = "averaged plan crossed the threshold: lowest-cost sample used"
+        elif plan_over:
             reason = "plan exceeds the risk threshold at %d steps" % diag.steps_over_threshold
         if not np.all(np.isfinite(command)):
             command = self.brake_command(state)
@@ -359,17 +390,14 @@ class DraMppiPlanner(MppiPlanner):
         cp = torch.as_tensor(cp, dtype=positions.dtype, device=positions.device)
         return torch.nan_to_num(cp, nan=1.0, posinf=1.0, neginf=0.0).clamp(0.0, 1.0)
 
-    def _agent_cost(self, positions: torch.Tensor, agents: PlanningAgents):
+    def _agent_terms(self, positions: torch.Tensor, agents: PlanningAgents, for_plan: bool):
         if agents.num_agents == 0:
-            return super()._agent_cost(positions, agents)
-        cp = self._cp(self.estimator, positions, agents)
+            cost, over, _ = super()._agent_terms(positions, agents, for_plan)
+            return cost, over, torch.zeros(positions.shape[:2], dtype=positions.dtype, device=positions.device)
+        cp = self._cp(self.plan_estimator if for_plan else self.estimator, positions, agents)
         w = self.weights
-        return risk_cost(cp, self.threshold, w["risk_soft"], w["risk_hard"]), (cp > self.threshold).any(dim=1)
-
-    def _plan_cp(self, positions: torch.Tensor, agents: PlanningAgents) -> Optional[np.ndarray]:
-        if agents.num_agents == 0:
-            return np.zeros(self.horizon)
-        return self._cp(self.plan_estimator, positions, agents)[0].detach().cpu().numpy().astype(float)
+        cost = risk_cost(cp, self.threshold, w["risk_soft"], w["risk_hard"])
+        return cost, (cp > self.threshold).any(dim=1), cp
 
 
 class VanillaMppiPlanner(MppiPlanner):
@@ -396,14 +424,14 @@ class VanillaMppiPlanner(MppiPlanner):
         radii = agents.radii.unsqueeze(1).expand(n, m).reshape(-1)[keep]
         return centres, radii
 
-    def _agent_cost(self, positions: torch.Tensor, agents: PlanningAgents):
+    def _agent_terms(self, positions: torch.Tensor, agents: PlanningAgents, for_plan: bool):
         if agents.num_agents == 0:
-            return super()._agent_cost(positions, agents)
+            return super()._agent_terms(positions, agents, for_plan)
         centres, radii = self._centres(agents)
         clearance = clearance_to_agents(positions, centres, radii)
         w = self.weights
         cost = proximity_cost(clearance, w["collision"], w["proximity"], w["proximity_margin"])
-        return cost, (clearance < 0).any(dim=1)
+        return cost, (clearance < 0).any(dim=1), None
 
 
 PLANNERS = {"dra_mppi": DraMppiPlanner, "vanilla_mppi": VanillaMppiPlanner}

@@ -85,8 +85,8 @@ class ReferencePath:
 
     def project(
         self, positions: torch.Tensor, segments: Optional[torch.Tensor] = None
-    ) -> Tuple[torch.Tensor, torch.Tensor]:
-        """Arc length ``s`` and lateral distance of positions ``[..., 2]`` -> two ``[...]`` tensors [m].
+    ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Arc length ``s`` [...], lateral distance [...] and unit path tangent [..., 2] at positions ``[..., 2]``.
 
         ``segments``: indices to consider (:meth:`segment_window`), default all. Cost O(positions x segments).
         """
@@ -99,11 +99,13 @@ class ReferencePath:
             rel = positions - start[0]
             tau = ((rel * vec[0]).sum(-1) * inv_len2[0]).clamp(0.0, 1.0)
             diff = rel - tau.unsqueeze(-1) * vec[0]
-            return s0[0] + tau * length[0], torch.linalg.vector_norm(diff, dim=-1)
+            tangent = (vec[0] / length[0]).expand(positions.shape)
+            return s0[0] + tau * length[0], torch.linalg.vector_norm(diff, dim=-1), tangent
         rel = positions.unsqueeze(-2) - start  # [..., S, 2]
         tau = ((rel * vec).sum(-1) * inv_len2).clamp(0.0, 1.0)  # [..., S]
         diff = rel - tau.unsqueeze(-1) * vec
         dist2 = (diff * diff).sum(-1)
         best = torch.argmin(dist2, dim=-1, keepdim=True)
         s = torch.gather(s0 + tau * length, -1, best).squeeze(-1)
-        return s, torch.gather(dist2, -1, best).squeeze(-1).clamp_min(0.0).sqrt()
+        tangent = (vec / length.unsqueeze(-1))[best.squeeze(-1)]
+        return s, torch.gather(dist2, -1, best).squeeze(-1).clamp_min(0.0).sqrt(), tangent

@@ -1,0 +1,276 @@
+"""Planner behaviour in closed loop (K=400, T=20, the unicycle itself as the plant at 20 Hz).
+
+Pedestrians are predicted with constant velocity and the paper's noise model
+(Sigma_t = (0.05^2 + t (0.3 dt)^2) I); the corridor is y in [-3, 3], the reference its centreline.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from dra_mppi_ros.configuration import ConfigError, load_yaml
+from dra_mppi_ros.planning import (
+    PLANNER_SCHEMA,
+    STATUS_BRAKING,
+    STATUS_GOAL_REACHED,
+    DraMppiPlanner,
+    MppiPlanner,
+    VanillaMppiPlanner,
+    make_planner,
+    merge_config,
+)
+from dra_mppi_ros.risk import joint_collision_probability
+from dra_mppi_ros.types import MixturePrediction
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PLANNER_YAML = os.path.join(ROOT, "config", "planner.yaml")
+T, DT, SIGMA = 20, 0.2, 0.05
+COMBINED_RADIUS = 0.6  # robot 0.3 + pedestrian 0.3
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def corridor_planner(**overrides) -> MppiPlanner:
+    base = {
+        "device": "cpu",
+        "reference": {"path": [[0.0, 0.0], [80.0, 0.0]]},
+        "boundary": {"y_min": -3.0, "y_max": 3.0},
+    }
+    return make_planner(merge_config(base, overrides))
+
+
+def cv_prediction(now, positions, velocities, noise=0.3, radius=0.3) -> MixturePrediction:
+    positions = np.asarray(positions, float).reshape(-1, 2)
+    velocities = np.asarray(velocities, float).reshape(-1, 2)
+    n = len(positions)
+    t = DT * np.arange(1, T + 1)
+    means = positions[:, None, None, :] + velocities[:, None, None, :] * t[None, None, :, None]
+    var = 0.05**2 + (noise * DT) ** 2 * np.arange(1, T + 1)
+    cov = np.broadcast_to(var[None, None, :, None, None] * np.eye(2), (n, 1, T, 2, 2)).copy()
+    return MixturePrediction(np.arange(n), np.full(n, radius), means, cov, np.ones((n, 1)), DT, stamp=now)
+
+
+def closed_loop(planner, steps, pedestrians=(), velocities=None, v0=0.0):
+    """Run ``steps`` control periods; pedestrians move at constant velocity. Returns a log dict."""
+    state = np.array([0.0, 0.0, 0.0, v0, 0.0])
+    peds = np.asarray(pedestrians, float).reshape(-1, 2)
+    vels = np.zeros_like(peds) if velocities is None else np.asarray(velocities, float).reshape(-1, 2)
+    log = {"states": [], "cp_first": [], "results": [], "min_distance": np.inf}
+    for i in range(steps):
+        now = i * DT
+        prediction = cv_prediction(now, peds, vels) if len(peds) else None
+        result = planner.plan(state, prediction, now)
+        assert np.all(np.isfinite(result.command))
+        log["results"].append(result)
+        log["cp_first"].append(result.diagnostics.cp_first)
+        for _ in range(4):
+            state = planner.model.track_velocity_command(state, result.command[0], result.command[1], DT / 4)
+            peds = peds + vels * DT / 4
+            if len(peds):
+                log["min_distance"] = min(log["min_distance"], float(np.linalg.norm(peds - state[:2], axis=1).min()))
+        log["states"].append(state.copy())
+    log["states"] = np.array(log["states"])
+    return log
+
+
+# ---------------------------------------------------------------------------------------------- config
+def test_yaml_matches_schema_and_defaults():
+    data = load_yaml(PLANNER_YAML)
+
+    def keys(mapping, prefix=""):
+        out = set()
+        for key, value in mapping.items():
+            out.add(prefix + key)
+            if isinstance(value, dict):
+                out |= keys(value, prefix + key + ".")
+        return out
+
+    assert keys(data) == keys(PLANNER_SCHEMA.defaults())
+    assert PLANNER_SCHEMA.validate(data) == PLANNER_SCHEMA.defaults()
+    cfg = PLANNER_SCHEMA.validate(data)
+    paper = (cfg["num_samples"], cfg["horizon"], cfg["dt"], cfg["n_mc"], cfg["risk_threshold"], cfg["cost"]["v_ref"])
+    assert paper == (400, 20, 0.2, 20000, 0.05, 2.0)
+
+
+def test_unknown_and_bad_keys_raise_config_error():
+    with pytest.raises(ConfigError, match="cost.speeed"):
+        make_planner({"cost": {"speeed": 1.0}})
+    with pytest.raises(ConfigError, match="planner"):
+        make_planner({"planner": "frenet"})
+    with pytest.raises(ConfigError, match="estimator"):
+        make_planner({"estimator": "no_such_method"})
+    with pytest.raises(ConfigError, match="eta_min"):
+        make_planner({"mppi": {"eta_min": 20.0, "eta_max": 10.0}})
+
+
+def test_factory_and_from_yaml_pick_the_variant():
+    assert isinstance(MppiPlanner.from_yaml(PLANNER_YAML, {"device": "cpu"}), DraMppiPlanner)
+    vanilla = MppiPlanner.from_yaml(PLANNER_YAML, {"planner": "vanilla_mppi", "device": "cpu"})
+    assert isinstance(vanilla, VanillaMppiPlanner) and vanilla.estimator_name == ""
+
+
+# ---------------------------------------------------------------------------------------------- behaviour
+def test_empty_corridor_tracks_centreline_at_reference_speed():
+    log = closed_loop(corridor_planner(), 45)
+    late = log["states"][25:]
+    assert np.abs(late[:, 3] - 2.0).max() < 0.4
+    assert abs(late[:, 3].mean() - 2.0) < 0.15
+    assert np.abs(late[:, 1]).max() < 0.3
+    assert np.abs(late[:, 2]).max() < 0.2
+    assert log["states"][-1, 0] > 15.0
+
+
+def test_static_pedestrian_on_path_is_passed_below_threshold():
+    planner = corridor_planner()
+    log = closed_loop(planner, 45, pedestrians=[[8.0, 0.0]])
+    assert max(log["cp_first"]) <= SIGMA
+    assert all(r.diagnostics.cp_max <= SIGMA for r in log["results"][3:])  # applied plans below sigma
+    assert log["min_distance"] > COMBINED_RADIUS + 0.2
+    assert log["states"][-1, 0] > 14.0  # got past
+    assert abs(log["states"][-1, 1]) < 0.5  # and back to the centreline
+
+
+def test_head_on_pedestrian_is_avoided():
+    log = closed_loop(corridor_planner(), 40, pedestrians=[[15.0, 0.1]], velocities=[[-1.3, 0.0]], v0=2.0)
+    assert log["min_distance"] > COMBINED_RADIUS + 0.2
+    assert max(log["cp_first"]) <= SIGMA
+    assert log["states"][-1, 0] > 15.0
+
+
+def test_boxed_in_by_pedestrians_it_brakes():
+    ys = np.arange(-2.7, 2.8, 0.6)
+    wall = np.stack([np.full(len(ys), 6.0), ys], axis=1)  # a line of pedestrians across the corridor
+    log = closed_loop(corridor_planner(), 40, pedestrians=wall, v0=2.0)
+    assert log["states"][-1, 3] < 0.25
+    assert np.abs(log["states"][-5:, 3]).max() < 0.3
+    assert log["min_distance"] > COMBINED_RADIUS + 0.3
+    assert log["states"][:, 0].max() < 6.0 - COMBINED_RADIUS
+    assert max(log["cp_first"]) <= SIGMA
+
+
+def test_vanilla_avoids_static_pedestrian_by_distance():
+    planner = corridor_planner(planner="vanilla_mppi")
+    log = closed_loop(planner, 45, pedestrians=[[8.0, 0.0]])
+    assert log["min_distance"] > COMBINED_RADIUS + planner.weights["proximity_margin"] / 2
+    assert log["states"][-1, 0] > 14.0
+    assert log["results"][-1].diagnostics.cp_first == -1.0  # no CP in the baseline
+
+
+# ---------------------------------------------------------------------------------------------- MPPI mechanics
+def test_eta_stays_in_range_after_a_few_iterations():
+    for updates in (5, 1):
+        planner = corridor_planner(mppi={"beta_updates_per_step": updates})
+        log = closed_loop(planner, 30 if updates == 1 else 15, pedestrians=[[8.0, 1.0]])
+        etas = [r.diagnostics.eta for r in log["results"]]
+        tail = etas[-5:] if updates == 5 else etas[-3:]
+        assert all(5.0 * 0.8 <= eta <= 10.0 * 1.25 for eta in tail), etas
+
+
+def test_warm_start_is_the_shifted_plan():
+    planner = corridor_planner()
+    state = np.array([0.0, 0.0, 0.0, 1.0, 0.0])
+    result = planner.plan(state, cv_prediction(0.0, [[6.0, 0.5]], [[0.0, 0.0]]), 0.0)
+    expected = np.concatenate([result.controls[1:], result.controls[-1:]])
+    np.testing.assert_allclose(planner.warm_start, expected, atol=1e-6)
+    # The next step's warm-start sample is that sequence: rolled out it gives the shifted plan's states.
+    assert result.states.shape == (T + 1, 5) and result.controls.shape == (T, 2)
+    assert result.top_states.shape == (30, T + 1, 5) and np.all(np.diff(result.top_costs) >= 0)
+    np.testing.assert_allclose(result.command, result.states[1, 3:5])
+    planner.reset()
+    np.testing.assert_array_equal(planner.warm_start, np.zeros((T, 2)))
+
+
+def test_same_seed_same_command_and_reset_repeats():
+    def commands(planner):
+        state = np.array([0.0, 0.0, 0.0, 1.5, 0.0])
+        out = []
+        for i in range(4):
+            out.append(planner.plan(state, cv_prediction(i * DT, [[6.0, 0.3]], [[-0.5, 0.0]]), i * DT).command)
+            state = planner.model.step(state, planner.model.velocity_tracking_control(state, *out[-1], DT), DT)
+        return np.array(out)
+
+    first, second = corridor_planner(seed=5), corridor_planner(seed=5)
+    a, b = commands(first), commands(second)
+    np.testing.assert_array_equal(a, b)
+    first.reset()
+    np.testing.assert_array_equal(commands(first), a)
+    assert np.abs(commands(corridor_planner(seed=6)) - a).max() > 1e-4
+
+
+# ---------------------------------------------------------------------------------------------- robustness
+def test_no_pedestrians_empty_prediction_and_far_pedestrians_agree():
+    state = np.array([0.0, 0.1, 0.0, 1.0, 0.0])
+    none = corridor_planner().plan(state, None, 0.0)
+    empty = corridor_planner().plan(state, MixturePrediction.empty(T, DT, stamp=0.0), 0.0)
+    far = corridor_planner().plan(state, cv_prediction(0.0, [[60.0, 0.0]], [[0.0, 0.0]]), 0.0)
+    np.testing.assert_allclose(empty.command, none.command)
+    np.testing.assert_allclose(far.command, none.command)
+    assert far.diagnostics.ignored_agents == 1 and far.diagnostics.num_agents == 0
+    assert none.diagnostics.cp_max == 0.0
+
+
+def test_nan_agent_is_dropped_and_counted():
+    prediction = cv_prediction(0.0, [[5.0, 0.0], [7.0, 1.0], [9.0, -1.0]], np.zeros((3, 2)))
+    prediction.means[1, 0, 4, 0] = np.nan
+    prediction.covariances[2, 0, 0, 1, 1] = np.inf
+    result = corridor_planner().plan([0.0, 0.0, 0.0, 1.0, 0.0], prediction, 0.0)
+    assert result.diagnostics.dropped_agents == 2 and result.diagnostics.num_agents == 1
+    assert np.all(np.isfinite(result.command)) and np.all(np.isfinite(result.states))
+    everything_bad = cv_prediction(0.0, [[5.0, 0.0]], [[0.0, 0.0]])
+    everything_bad.weights[:] = np.nan
+    result = corridor_planner().plan([0.0, 0.0, 0.0, 1.0, 0.0], everything_bad, 0.0)
+    assert result.diagnostics.dropped_agents == 1 and np.all(np.isfinite(result.command))
+
+
+def test_start_above_threshold_minimises_risk():
+    planner = corridor_planner()
+    state = np.array([0.0, 0.0, 0.0, 0.5, 0.0])
+    prediction = cv_prediction(0.0, [[0.7, 0.0]], [[0.0, 0.0]])  # a pedestrian right in front
+    for _ in range(3):
+        result = planner.plan(state, prediction, 0.0)
+    diag = result.diagnostics
+    assert np.all(np.isfinite(result.command))
+    assert diag.cp_first > SIGMA and diag.steps_over_threshold >= 1
+    assert diag.samples_over_threshold == diag.num_samples  # no escape is free of risk
+    # Fewer risky steps than braking on the spot, and a lower CP summed over the horizon.
+    brake_states = [state]
+    for control in planner.model.brake_controls(state, T, DT):
+        brake_states.append(planner.model.step(brake_states[-1], control, DT))
+    brake_xy = torch.as_tensor(np.array(brake_states)[1:, :2][None])
+    m = prediction
+    brake_cp = joint_collision_probability(brake_xy, m.means, m.covariances, m.weights, m.radii + 0.3)[0].numpy()
+    assert diag.steps_over_threshold < int((brake_cp > SIGMA).sum())
+    assert result.cp.sum() < brake_cp.sum()
+
+
+def test_goal_reached_stale_prediction_and_bad_state():
+    planner = corridor_planner(reference={"path": [[0.0, 0.0], [10.0, 0.0]]})
+    result = planner.plan([9.8, 0.0, 0.0, 1.0, 0.0], None, 0.0)
+    assert result.status == STATUS_GOAL_REACHED and np.all(result.command == 0.0)
+    stale = planner.plan([2.0, 0.0, 0.0, 1.0, 0.0], cv_prediction(0.0, [[5.0, 0.0]], [[0.0, 0.0]]), 5.0)
+    assert stale.status == STATUS_BRAKING and "stale" in stale.diagnostics.reason
+    assert stale.command[0] == pytest.approx(1.0 - 3.0 * DT)
+    with pytest.raises(ValueError, match="finite"):
+        planner.plan([0.0, np.nan, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="5 values"):
+        planner.plan([0.0, 0.0, 0.0])
+    no_path = make_planner({"device": "cpu"}).plan([0.0, 0.0, 0.0, 1.0, 0.0])
+    assert no_path.status == STATUS_BRAKING and "reference" in no_path.diagnostics.reason
+
+
+def test_goal_is_approached_and_stopped_at():
+    planner = corridor_planner(reference={"path": [[0.0, 0.0], [8.0, 0.0]]})
+    log = closed_loop(planner, 40)
+    assert log["results"][-1].status == STATUS_GOAL_REACHED
+    assert log["states"][:, 0].max() < 8.0 + 0.5
+    assert log["states"][-1, 3] < 0.2
