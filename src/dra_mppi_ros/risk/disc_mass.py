@@ -79,24 +79,26 @@ if SERIES_BUCKETS[-1][1] < SERIES_MAX_Y:
 
 
 def series_coefficients(y: torch.Tensor, degree: int) -> torch.Tensor:
-    """P(n+1, y) = Pr(Pois(y) ≥ n+1) for n = 0..degree: [G] → [G, degree+1] (float64 inside)."""
-    y64 = y.to(torch.float64).clamp_min(1e-300)[:, None]
-    m = torch.arange(degree + 1, dtype=torch.float64, device=y.device)[None, :]
+    """P(n+1, y) = Pr(Pois(y) ≥ n+1) for n = 0..degree: [G] → [degree+1, G, 1] (float64 inside)."""
+    y64 = y.to(torch.float64).clamp_min(1e-300)[None, :]
+    m = torch.arange(degree + 1, dtype=torch.float64, device=y.device)[:, None]
     pmf = torch.exp(m * torch.log(y64) - y64 - torch.lgamma(m + 1.0))
-    return (1.0 - torch.cumsum(pmf, dim=1)).clamp_min(0.0).to(y.dtype)
+    return (1.0 - torch.cumsum(pmf, dim=0)).clamp_min(0.0).to(y.dtype)[:, :, None].contiguous()
 
 
 def isotropic_mass_series(mu: torch.Tensor, coefficients: torch.Tensor) -> torch.Tensor:
-    """Disc mass by the Poisson series: ``mu`` [K, G] (= d²/2s²), ``coefficients`` [G, N+1] → [K, G].
+    """Disc mass by the Poisson series: ``mu`` [G, K] (= d²/2s²), ``coefficients`` [N+1, G, 1] →
+    [G, K] (any shapes for which ``coefficients[n]`` broadcasts against ``mu``).
 
-    P = e^{−μ} Σ_{n≤N} P(n+1, y) μⁿ / n!, evaluated by Horner's rule.
+    P = e^{−μ} Σ_{n≤N} P(n+1, y) μⁿ / n!, evaluated by Horner's rule (in place, one fused
+    multiply-add per term).
     """
-    degree = coefficients.shape[1] - 1
+    degree = coefficients.shape[0] - 1
     mu = mu.clamp_max(SERIES_MAX_MU)
-    acc = coefficients[:, degree].expand_as(mu).contiguous()
+    acc = coefficients[degree].expand_as(mu).contiguous()
     for n in range(degree, 0, -1):
-        acc = torch.addcmul(coefficients[:, n - 1], acc, mu, value=1.0 / n)
-    return acc * torch.exp(-mu)
+        torch.addcmul(coefficients[n - 1], acc, mu, value=1.0 / n, out=acc)
+    return acc.mul_(torch.exp(mu.neg_()))
 
 
 _HERMITE_CACHE: Dict[int, Tuple[List[float], List[float]]] = {}
@@ -115,16 +117,16 @@ def _half_hermite(nodes: int) -> Tuple[List[float], List[float]]:
 
 def isotropic_mass_hermite(distance: torch.Tensor, std: torch.Tensor, radius: torch.Tensor,
                            nodes: int) -> torch.Tensor:
-    """Disc mass by Gauss–Hermite over the perpendicular offset: ``distance`` [K, G] = ‖μ − q‖,
-    ``std`` [G] = s, ``radius`` [G] → [K, G]. Accurate for s ≤ r / 5.6 (y ≥ 16)."""
+    """Disc mass by Gauss–Hermite over the perpendicular offset: ``distance`` [G, K] = ‖μ − q‖,
+    ``std`` [G, 1] = s, ``radius`` [G, 1] → [G, K]. Accurate for s ≤ r / 5.6 (y ≥ 16)."""
     xi, w = _half_hermite(nodes)
     inv = 1.0 / (std * _SQRT2)
+    scaled = distance * inv
     total = torch.zeros_like(distance)
     for node, weight in zip(xi, w):
         v = _SQRT2 * node * std
         chord = torch.sqrt((radius * radius - v * v).clamp_min(0.0)) * inv
-        scaled = distance * inv
-        total += (0.5 * weight) * (torch.erf(chord - scaled) + torch.erf(chord + scaled))
+        total.add_(torch.erf(chord - scaled).add_(torch.erf(chord + scaled)), alpha=0.5 * weight)
     return total
 
 

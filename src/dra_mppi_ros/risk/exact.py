@@ -21,7 +21,7 @@ import torch
 
 from dra_mppi_ros.risk import disc_mass
 from dra_mppi_ros.risk.estimator import RiskEstimator
-from dra_mppi_ros.risk.inputs import MIN_STD, MixtureInputs, combine_agents
+from dra_mppi_ros.risk.inputs import MIN_STD, MixtureInputs
 
 #: Relative tolerance under which a covariance counts as isotropic.
 ISOTROPY_TOLERANCE = 1e-6
@@ -41,34 +41,41 @@ class ExactEstimator(RiskEstimator):
 
     def agent_probabilities(self, inputs: MixtureInputs) -> torch.Tensor:
         """Per-agent collision probability P^o [K, T, N_o]."""
+        return self.step_agent_probabilities(inputs).permute(2, 0, 1)
+
+    def step_agent_probabilities(self, inputs: MixtureInputs) -> torch.Tensor:
+        """Per-agent collision probability laid out [T, N_o, K] (the kernels' layout)."""
         q, mu, cov = inputs.positions, inputs.means, inputs.covariances
         k, steps, n_q, n_o = inputs.num_rollouts, inputs.horizon, inputs.num_modes, inputs.num_agents
-        # Pairs g = t * Q + i (step t, active mode i), laid out like d2 [K, T, Q].
+        # Pairs g = t * Q + i (step t, active mode i); every kernel works on [pairs, K].
         mean_tq = mu.transpose(0, 1)  # [T, Q, 2]
-        cov_tq = cov.transpose(0, 1)  # [T, Q, 2, 2]
-        a, b, c = cov_tq[..., 0, 0], cov_tq[..., 0, 1], cov_tq[..., 1, 1]
+        cov_tq = cov.transpose(0, 1).reshape(steps * n_q, 2, 2)
+        a, b, c = cov_tq[:, 0, 0], cov_tq[:, 0, 1], cov_tq[:, 1, 1]
         trace = a + c
         isotropic = ((a - c).abs() <= ISOTROPY_TOLERANCE * trace) & (b.abs() <= ISOTROPY_TOLERANCE * trace)
-        isotropic = isotropic.reshape(-1)
-        radius = inputs.radius[None, :].expand(steps, n_q).reshape(-1)
-        weight = inputs.weights[None, :].expand(steps, n_q).reshape(-1)
-        step_index = torch.arange(steps, device=q.device)[:, None].expand(steps, n_q).reshape(-1)
-        target = step_index * n_o + inputs.agent[None, :].expand(steps, n_q).reshape(-1)
-        result = torch.zeros(k, steps * n_o, dtype=q.dtype, device=q.device)
+        radius = inputs.radius.repeat(steps)
+        weight = inputs.weights.repeat(steps)
+        step_index = torch.arange(steps, device=q.device).repeat_interleave(n_q)
+        target = step_index * n_o + inputs.agent.repeat(steps)
+        result = torch.zeros(steps * n_o, k, dtype=q.dtype, device=q.device)
+        q_tk = q.permute(2, 1, 0)  # [2, T, K]
 
         if bool(isotropic.any()):
-            diff = q[:, :, None, :] - mean_tq[None]
-            d2 = (diff * diff).sum(-1).reshape(k, steps * n_q)
-            variance = (0.5 * trace).reshape(-1).clamp_min(MIN_STD**2)
+            dx = q_tk[0, :, None, :] - mean_tq[:, :, 0, None]
+            dy = q_tk[1, :, None, :] - mean_tq[:, :, 1, None]
+            d2 = torch.addcmul(dx.mul_(dx), dy, dy).reshape(steps * n_q, k)
+            variance = (0.5 * trace).clamp_min(MIN_STD**2)
             y = radius * radius / (2.0 * variance)
             self._isotropic(result, d2, variance, y, radius, weight, target, isotropic)
         if not bool(isotropic.all()):
-            self._anisotropic(result, inputs, mean_tq.reshape(-1, 2), cov_tq.reshape(-1, 2, 2),
-                              radius, weight, target, ~isotropic)
-        return result.reshape(k, steps, n_o)
+            self._anisotropic(result, q_tk, mean_tq.reshape(-1, 2), cov_tq, step_index, radius, weight,
+                              target, ~isotropic)
+        return result.reshape(steps, n_o, k)
 
     def joint_probability(self, inputs: MixtureInputs) -> torch.Tensor:
-        return combine_agents(self.agent_probabilities(inputs))
+        per_agent = self.step_agent_probabilities(inputs).clamp_(0.0, 1.0)
+        survival = (1.0 - per_agent).prod(dim=1)  # [T, K]
+        return (1.0 - survival).clamp_(0.0, 1.0).t().contiguous()
 
     @staticmethod
     def _isotropic(result: torch.Tensor, d2: torch.Tensor, variance: torch.Tensor, y: torch.Tensor,
@@ -82,40 +89,44 @@ class ExactEstimator(RiskEstimator):
             if idx.numel() == 0:
                 continue
             coefficients = disc_mass.series_coefficients(y[idx], degree)
-            mu = d2.index_select(1, idx) * (0.5 / variance[idx])
+            mu = d2.index_select(0, idx).mul_((0.5 / variance[idx])[:, None])
             mass = disc_mass.isotropic_mass_series(mu, coefficients)
-            result.index_add_(1, target[idx], mass * weight[idx])
+            result.index_add_(0, target[idx], mass.mul_(weight[idx, None]))
         for min_y, nodes in disc_mass.HERMITE_NODES:
             band = remaining & (y >= min_y)
             remaining &= ~band
             idx = torch.nonzero(band).reshape(-1)
             if idx.numel() == 0:
                 continue
-            distance = d2.index_select(1, idx).sqrt()
-            mass = disc_mass.isotropic_mass_hermite(distance, variance[idx].sqrt(), radius[idx], nodes)
-            result.index_add_(1, target[idx], mass * weight[idx])
+            distance = d2.index_select(0, idx).sqrt_()
+            mass = disc_mass.isotropic_mass_hermite(distance, variance[idx, None].sqrt(),
+                                                    radius[idx, None], nodes)
+            result.index_add_(0, target[idx], mass.mul_(weight[idx, None]))
         if bool(remaining.any()):
             raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
 
-    def _anisotropic(self, result: torch.Tensor, inputs: MixtureInputs, means: torch.Tensor,
-                     covariances: torch.Tensor, radius: torch.Tensor, weight: torch.Tensor,
-                     target: torch.Tensor, selected: torch.Tensor) -> None:
-        q = inputs.positions
-        steps, n_q, n_o = inputs.horizon, inputs.num_modes, inputs.num_agents
+    def _anisotropic(self, result: torch.Tensor, q_tk: torch.Tensor, means: torch.Tensor,
+                     covariances: torch.Tensor, step_index: torch.Tensor, radius: torch.Tensor,
+                     weight: torch.Tensor, target: torch.Tensor, selected: torch.Tensor) -> None:
+        k = q_tk.shape[2]
         idx = torch.nonzero(selected).reshape(-1)
         minor_axis, minor_std, major_std = disc_mass.principal_axes(covariances[idx], MIN_STD)
-        step = idx // n_q
-        offset = means[idx][None, :, :] - q[:, step, :]  # [K, G_a, 2] mean relative to the disc
-        m1 = (offset * minor_axis[None]).sum(-1)
-        m2 = offset[..., 1] * minor_axis[None, :, 0] - offset[..., 0] * minor_axis[None, :, 1]
+        step = step_index[idx]
+        # Mean relative to each rollout's disc, on the minor / major axis: [G_a, K].
+        ox = means[idx, 0, None] - q_tk[0, step]
+        oy = means[idx, 1, None] - q_tk[1, step]
+        ex, ey = minor_axis[:, 0, None], minor_axis[:, 1, None]
+        m1 = ox * ex + oy * ey
+        m2 = oy * ex - ox * ey
         r = radius[idx]
-        near = (m1.abs() < r + disc_mass.WINDOW_SIGMAS * minor_std) & (
-            m2.abs() < r + disc_mass.WINDOW_SIGMAS * major_std)
+        reach1 = (r + disc_mass.WINDOW_SIGMAS * minor_std)[:, None]
+        reach2 = (r + disc_mass.WINDOW_SIGMAS * major_std)[:, None]
+        near = (m1.abs() < reach1) & (m2.abs() < reach2)
         pairs = torch.nonzero(near)
         flat = result.view(-1)
         for start in range(0, pairs.shape[0], self.chunk):
             rows, cols = pairs[start:start + self.chunk].unbind(1)
-            mass = disc_mass.anisotropic_mass(m1[rows, cols], m2[rows, cols], minor_std[cols],
-                                              major_std[cols], r[cols])
-            group = idx[cols]
-            flat.index_add_(0, rows * (steps * n_o) + target[group], mass * weight[group])
+            mass = disc_mass.anisotropic_mass(m1[rows, cols], m2[rows, cols], minor_std[rows],
+                                              major_std[rows], r[rows])
+            group = idx[rows]
+            flat.index_add_(0, target[group] * k + cols, mass * weight[group])
