@@ -23,6 +23,7 @@ catkin_package(CATKIN_DEPENDS geometry_msgs message_runtime std_msgs)
 catkin_install_python(
   PROGRAMS
   scripts/benchmark_perception
+  scripts/benchmark_planner
   scripts/benchmark_simulation
   scripts/benchmark_scoring
   scripts/check_setup
