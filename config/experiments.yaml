@@ -14,5 +14,5 @@ planner_config: null         # planner YAML; null: config/planner.yaml
 out: results/bags            # bags: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)
 results: RESULTS.md          # the report (tables, figures, commit, machine, date)
 plots: docs/results          # box plots and CSV tables referenced from the report (committed)
-seconds_per_run: 12.0        # estimate of one run's wall time in one process, for the time printed first
+seconds_per_run: 4.0         # one run's wall time in one process (measured here: 3.2 s mean over the 8 configurations), for the first estimate
 clear_margin: 10.0           # "clearly higher" success rate in the report's checks: at least this many points

@@ -263,3 +263,26 @@ def test_evaluation_imports_no_ros():
     env = dict(os.environ, PYTHONPATH=src)
     result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
+
+
+def test_bag_written_by_the_ros_tools_scores_the_same(ros_env, tmp_path):
+    """A bag written by ROS's own rosbag library with genpy messages (as ``rosbag record`` writes it: ROS's
+    message definitions in the connection headers, wall-clock receive times) scores like the RunRecorder bag
+    it was copied from."""
+    import rosbag
+    import rospy
+
+    source = write_run_bag(str(tmp_path / "recorder.bag"), scenario(), collision_run())
+    copy = str(tmp_path / "ros.bag")
+    wall = 1.7e9
+    with rosbag.Bag(source) as reader, rosbag.Bag(copy, "w") as writer:
+        for topic, message, _ in reader.read_messages():
+            stamp = message.header.stamp.to_sec() if hasattr(message, "header") else T0
+            writer.write(topic, message, rospy.Time.from_sec(wall + stamp + 0.013))
+    with rosbag.Bag(copy) as check:
+        assert check.get_start_time() > wall  # receive times really are wall-clock
+    ours, theirs = score_bag(source, CONFIG).to_json_dict(), score_bag(copy, CONFIG).to_json_dict()  # NaN: None
+    assert theirs["outcome"] == "collision", theirs["error"]
+    ours.pop("file")
+    theirs.pop("file")
+    assert theirs == ours

@@ -61,7 +61,7 @@ EXPERIMENTS_SCHEMA = Schema(
         "out": Field("str", "results/bags", "bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag"),
         "results": Field("str", "RESULTS.md", "the report"),
         "plots": Field("str", "docs/results", "box plots and CSV tables referenced from the report"),
-        "seconds_per_run": Field("float", 12.0, "one run's wall time in one process, for the first estimate",
+        "seconds_per_run": Field("float", 4.0, "one run's wall time in one process, for the first estimate",
                                  minimum=0.0),
         "clear_margin": Field("float", 10.0, "'clearly higher' success rate in the checks (points)", minimum=0.0),
     }
