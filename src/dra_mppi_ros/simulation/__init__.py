@@ -1,1 +1,16 @@
-"""Social-force crowd simulation, the paper's corridor scenarios and headless closed-loop runs."""
+"""Social-force crowd simulation, the paper's corridor scenarios and headless closed-loop runs.
+
+Modules (imported explicitly; this package imports nothing, so ``simulation.scenario`` stays light):
+
+- :mod:`.scenario`: ``SCENARIO_SCHEMA`` and :class:`~.scenario.Scenario` (the ``/scenario`` contract);
+- :mod:`.social_force`: pedsim's force terms, vectorised, and ``SIMULATOR_SCHEMA`` (``config/simulator.yaml``);
+- :mod:`.corridor`, :mod:`.spawn`: the corridor and where pedestrians enter it (``SPAWN_SCHEMA``);
+- :mod:`.crowd`: :class:`~.crowd.Crowd`, the paper's unimodal (social force) and multimodal (Markov chain)
+  pedestrians with the paper's noise;
+- :mod:`.perception`: simulated detector, tracker + predictor pipeline;
+- :mod:`.closed_loop`: :func:`~.closed_loop.run_episode` -> :class:`~.closed_loop.EpisodeOutcome`, one run
+  recorded as a bag;
+- :mod:`.runner`: the ``run_experiments`` CLI; :mod:`.benchmark`: ``benchmark_simulation``.
+"""
+
+from __future__ import annotations
