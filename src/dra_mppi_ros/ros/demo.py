@@ -100,7 +100,7 @@ def score(bag: str) -> bool:
     for key, value in result.to_json_dict().items():
         if isinstance(value, float):
             print("  %-28s %.4g" % (key, value))
-        elif isinstance(value, (int, bool, str)) and key not in ("path",):
+        elif isinstance(value, (int, bool, str)) and key not in ("file", "path") and value != "":
             print("  %-28s %s" % (key, value))
     return True
 

@@ -21,7 +21,7 @@ Colour = Tuple[float, float, float, float]
 
 PLAN_COLOUR: Colour = (0.1, 0.4, 1.0, 1.0)
 REFERENCE_COLOUR: Colour = (0.6, 0.6, 0.6, 0.8)
-WALL_COLOUR: Colour = (0.2, 0.2, 0.2, 1.0)
+WALL_COLOUR: Colour = (0.85, 0.85, 0.85, 1.0)  # light: rviz draws on dark grey
 PREDICTION_COLOUR: Colour = (1.0, 0.5, 0.0, 1.0)
 AGENT_COLOUR: Colour = (0.9, 0.2, 0.6, 0.9)
 ROBOT_COLOUR: Colour = (0.1, 0.4, 1.0, 0.9)

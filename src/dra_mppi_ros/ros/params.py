@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import copy
 import os
-import sys
 import traceback
 from typing import Any, Callable, Dict, Mapping, Optional
 
@@ -109,16 +108,13 @@ def run_node(name: str, build: Callable[[], Any], spin: Optional[Callable[[Any],
         node = build()
     except ConfigError as exc:
         message = "%s: configuration error: %s" % (rospy.get_name(), exc)
-        rospy.logfatal(message)
-        sys.stderr.write(message + "\n")
-        sys.stderr.flush()
+        rospy.logfatal(message)  # rospy writes it to stderr as well
         raise SystemExit(CONFIG_ERROR_EXIT) from None
     except Exception as exc:  # start-up failure: report and exit non-zero
         if rospy.is_shutdown():
             return
         message = "%s: failed to start: %s\n%s" % (rospy.get_name(), exc, traceback.format_exc())
         rospy.logfatal(message)
-        sys.stderr.write(message + "\n")
         raise SystemExit(1) from None
     if spin is not None:
         spin(node)

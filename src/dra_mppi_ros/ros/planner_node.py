@@ -7,7 +7,7 @@ listens, rviz markers on ``/planner/markers``.
 
 Safety:
 
-- odometry or predictions older than ``stale_timeout`` (s, by header stamp; default 0.5), or none yet:
+- odometry or predictions whose age (now - header stamp) reaches ``stale_timeout`` (s, default 0.5), or none yet:
   zero velocity and status BRAKING with the reason ("predictions stale (0.61 s old)"). A watchdog
   at ``watchdog_rate`` (default 20 Hz) brakes as soon as an input goes stale, without waiting for
   the next control period; a plan that finishes after its inputs went stale is not sent;
@@ -46,8 +46,8 @@ PLANNER_NODE_SCHEMA = Schema(
         "config_file": Field("str", "", "planner YAML (empty: the package's config/planner.yaml)"),
         "config": Field("dict", {}, "overrides merged over config_file (e.g. planner: vanilla_mppi)"),
         "rate": Field("float", 5.0, "control rate (Hz), paper: 5", minimum=0.1),
-        "stale_timeout": Field("float", 0.5, "odometry / predictions older than this (s) -> zero velocity",
-                               minimum=0.0),
+        "stale_timeout": Field("float", 0.5, "odometry / predictions this old (s, by header stamp) -> zero velocity",
+                               minimum=0.01),
         "watchdog_rate": Field("float", 20.0, "rate (Hz) of the staleness check between control steps", minimum=1.0),
         "require_predictions": Field("bool", True, "brake until predictions arrive (false: plan without agents)"),
         "reference_topic": Field("str", "/reference_path", "nav_msgs/Path topic replacing the reference path"),
@@ -158,11 +158,11 @@ class PlannerNode:
             odom, prediction = self._odom, self._prediction
         if odom is None:
             return "waiting for odometry"
-        if now - odom[0] > self.timeout:
+        if now - odom[0] >= self.timeout:
             return "odometry stale (%.2f s old)" % (now - odom[0])
         if prediction is None:
             return "waiting for predictions" if self.params["require_predictions"] else None
-        if now - prediction.stamp > self.timeout:
+        if now - prediction.stamp >= self.timeout:
             return "predictions stale (%.2f s old)" % (now - prediction.stamp)
         return None
 
