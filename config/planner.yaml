@@ -26,7 +26,7 @@ robot:
   alpha_max: 4.0           # rad/s^2
 
 sampling:
-  noise_std: [1.0, 1.0]    # [a m/s^2, alpha rad/s^2]
+  noise_std: [0.6, 1.0]    # [a m/s^2, alpha rad/s^2]
   knot_every: 2            # spline knot every 2 steps (mppi_torch halton-spline)
   spline_degree: 3
   shift_each_step: true    # seeded Cranley-Patterson shift of the Halton set every step (false: reuse, paper)

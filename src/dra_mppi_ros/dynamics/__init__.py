@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from dra_mppi_ros.dynamics.unicycle import UNICYCLE_SCHEMA, UnicycleLimits, UnicycleModel
+from dra_mppi_ros.dynamics.unicycle import UNICYCLE_SCHEMA, Trajectories, UnicycleLimits, UnicycleModel
 
-__all__ = ["UNICYCLE_SCHEMA", "UnicycleLimits", "UnicycleModel"]
+__all__ = ["UNICYCLE_SCHEMA", "Trajectories", "UnicycleLimits", "UnicycleModel"]

@@ -70,6 +70,28 @@ class UnicycleLimits:
         return cls(**values)
 
 
+class Trajectories:
+    """K state trajectories as separate components ``x, y, psi, v, omega``, each [K, T+1] (column 0: start)."""
+
+    __slots__ = ("x", "y", "psi", "v", "omega")
+
+    def __init__(self, x: torch.Tensor, y: torch.Tensor, psi: torch.Tensor, v: torch.Tensor,
+                 omega: torch.Tensor) -> None:
+        self.x, self.y, self.psi, self.v, self.omega = x, y, psi, v, omega
+
+    def stacked(self) -> torch.Tensor:
+        """States [K, T+1, 5] ordered as :data:`~dra_mppi_ros.types.STATE_X` ... ``STATE_OMEGA``."""
+        return torch.stack((self.x, self.y, self.psi, self.v, self.omega), dim=-1)
+
+    def positions(self) -> torch.Tensor:
+        """Positions [K, T, 2] of steps 1..T (contiguous)."""
+        return torch.stack((self.x[:, 1:], self.y[:, 1:]), dim=-1)
+
+    def take(self, index: torch.Tensor) -> Trajectories:
+        """The trajectories at ``index`` (long tensor [n])."""
+        return Trajectories(self.x[index], self.y[index], self.psi[index], self.v[index], self.omega[index])
+
+
 class UnicycleModel:
     """Second-order unicycle with bounded velocities and accelerations.
 
@@ -170,7 +192,16 @@ class UnicycleModel:
         replaces ``v_max`` for this rollout (the planner's samples use a soft limit, see planning).
         Returns ``(states [K, T+1, 5], applied [K, T, 2])``: ``states[:, 0]`` is the initial state,
         ``applied`` the accelerations actually realised after all bounds (what the states follow).
-        Only ``v`` and ``omega`` are integrated step by step (two clamps per step); heading and
+        """
+        trajectories, applied = self.rollout_components(state, controls, dt, speed_limit)
+        return trajectories.stacked(), applied
+
+    def rollout_components(
+        self, state: torch.Tensor, controls: torch.Tensor, dt: float, speed_limit: Optional[float] = None
+    ) -> Tuple[Trajectories, torch.Tensor]:
+        """:meth:`rollout` with the state components kept apart (:class:`Trajectories`, no interleaving copy).
+
+        Only ``v`` and ``omega`` are integrated step by step (one add and one clamp per step); heading and
         position follow by cumulative sums, so the cost is a handful of kernels per step.
         """
         if controls.dim() != 3 or controls.shape[-1] != 2:
@@ -183,35 +214,36 @@ class UnicycleModel:
         v_max = lim.v_max if speed_limit is None else float(speed_limit)
         v0, w0 = state[:, STATE_V], state[:, STATE_OMEGA]
         inside = bool((v0 >= lim.v_min).all() and (v0 <= v_max).all() and (w0.abs() <= lim.omega_max).all())
-        accel = controls[..., CONTROL_A].clamp(lim.a_min, lim.a_max) * dt
-        yaw_accel = controls[..., CONTROL_ALPHA].clamp(-lim.alpha_max, lim.alpha_max) * dt
-        v_seq = torch.empty((k, steps + 1), dtype=controls.dtype, device=controls.device)
-        w_seq = torch.empty_like(v_seq)
-        v_seq[:, 0] = v0
-        w_seq[:, 0] = w0
+        options = dict(dtype=controls.dtype, device=controls.device)
+        a_lower = torch.tensor([lim.a_min, -lim.alpha_max], **options)
+        a_upper = torch.tensor([lim.a_max, lim.alpha_max], **options)
+        increments = torch.clamp(controls, a_lower, a_upper) * dt  # [K, T, 2] velocity increments
         if inside:
-            # Inductively every v_t stays inside the bounds, so one clamp per step is exact.
-            v, w = v0, w0
+            # Inductively every (v, omega) stays inside the bounds, so one clamp per step is exact.
+            lower = torch.tensor([lim.v_min, -lim.omega_max], **options)
+            upper = torch.tensor([v_max, lim.omega_max], **options)
+            rates = [torch.stack((v0, w0), dim=-1)]
             for t in range(steps):
-                v = torch.clamp(v + accel[:, t], lim.v_min, v_max)
-                w = torch.clamp(w + yaw_accel[:, t], -lim.omega_max, lim.omega_max)
-                v_seq[:, t + 1] = v
-                w_seq[:, t + 1] = w
+                rates.append(torch.clamp(rates[-1] + increments[:, t], lower, upper))
+            vw = torch.stack(rates, dim=1)  # [K, T+1, 2]
+            v_seq, w_seq = vw[..., 0], vw[..., 1]
         else:
+            accel, yaw_accel = increments[..., 0], increments[..., 1]
             v, w = v0, w0
+            v_list, w_list = [v0], [w0]
             for t in range(steps):
                 v, w = self._bounded_rates(v, w, accel[:, t] / dt, yaw_accel[:, t] / dt, dt, torch, v_max)
-                v_seq[:, t + 1] = v
-                w_seq[:, t + 1] = w
+                v_list.append(v)
+                w_list.append(w)
+            v_seq, w_seq = torch.stack(v_list, dim=1), torch.stack(w_list, dim=1)
         psi_inc = 0.5 * (w_seq[:, :-1] + w_seq[:, 1:]) * dt
         psi_seq = _integrate(state[:, STATE_PSI], psi_inc)
         psi_mid = 0.5 * (psi_seq[:, :-1] + psi_seq[:, 1:])
         dist = 0.5 * (v_seq[:, :-1] + v_seq[:, 1:]) * dt
         x_seq = _integrate(state[:, STATE_X], dist * torch.cos(psi_mid))
         y_seq = _integrate(state[:, STATE_Y], dist * torch.sin(psi_mid))
-        states = torch.stack((x_seq, y_seq, psi_seq, v_seq, w_seq), dim=-1)
         applied = torch.stack(((v_seq[:, 1:] - v_seq[:, :-1]) / dt, (w_seq[:, 1:] - w_seq[:, :-1]) / dt), dim=-1)
-        return states, applied
+        return Trajectories(x_seq, y_seq, psi_seq, v_seq, w_seq), applied
 
     # ------------------------------------------------------------------ helpers
     def clamp_controls(self, controls: torch.Tensor) -> torch.Tensor:

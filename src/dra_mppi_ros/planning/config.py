@@ -27,7 +27,7 @@ ROBOT_SCHEMA = Schema(
 SAMPLING_SCHEMA = Schema(
     {
         "noise_std": Field(
-            "list", [1.0, 1.0], "std of the control noise [a m/s^2, alpha rad/s^2]", item="float", length=2, minimum=0.0
+            "list", [0.6, 1.0], "std of the control noise [a m/s^2, alpha rad/s^2]", item="float", length=2, minimum=0.0
         ),
         "knot_every": Field("int", 2, "one spline knot every this many steps (paper/mppi_torch: 2)", minimum=1),
         "spline_degree": Field("int", 3, "degree of the interpolating spline through the knots", minimum=1, maximum=5),

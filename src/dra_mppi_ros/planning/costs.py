@@ -7,7 +7,7 @@ Every function returns a ``[K]`` tensor; inputs are torch tensors on one device.
 
 from __future__ import annotations
 
-from typing import Optional, Sequence, Tuple, Union
+from typing import Optional, Sequence, Union
 
 import torch
 
@@ -15,46 +15,47 @@ from dra_mppi_ros.planning.reference import ReferencePath
 
 
 def tracking_cost(
-    positions: torch.Tensor,
+    x: torch.Tensor,
+    y: torch.Tensor,
     path: ReferencePath,
     start_s: float,
     progress_weight: float,
     lateral_weight: float,
     segments: Optional[torch.Tensor] = None,
     target_s: Optional[float] = None,
-) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``C_tracking`` = progress * shortfall + lateral * sum_t d_t^2, and the remaining path per step.
+):
+    """``C_tracking`` = progress * shortfall + lateral * sum_t d_t^2, and what the speed term needs.
 
-    ``positions`` [K, T, 2]; ``start_s`` arc length of the current position [m]; arc lengths are capped at
-    the goal so that nothing is gained past it; ``d_t`` is the distance to the path [m].
+    ``x``, ``y`` [K, T] positions of steps 1..T; ``start_s`` arc length of the current position [m]; arc
+    lengths are capped at the goal so that nothing is gained past it; ``d_t`` is the distance to the path.
     The shortfall is ``max(target_s - s_T, 0)`` with ``target_s`` the arc length reached at ``v_ref``
     (capped at the goal): progress is required, but going faster than ``v_ref`` earns nothing, so the speed
     term alone sets the cruise speed. (A plain ``-(s_T - s_0)`` reward, used when ``target_s`` is None,
     is linear in the speeds; MPPI's softmin smooths the ``|v - v_ref|`` kink, and the linear reward then
     shifts the cruise speed above ``v_ref``.)
-    Returns ``(cost [K], remaining [K, T], tangent [K, T, 2])``: the path left to the goal per step [m]
-    and the unit path direction at each step's projection.
+    Returns ``(cost [K], remaining [K, T], tx, ty)``: the path left to the goal per step [m] and the unit
+    path direction at each step's projection (floats or [K, T]).
     """
-    s, lateral, tangent = path.project(positions, segments)
+    s, lateral, tx, ty = path.project_xy(x, y, segments)
     s = torch.clamp(s, max=path.goal_s)
     if target_s is None:
         shortfall = -(s[:, -1] - start_s)
     else:
         shortfall = torch.clamp(min(target_s, path.goal_s) - s[:, -1], min=0.0)
     cost = progress_weight * shortfall + lateral_weight * (lateral * lateral).sum(dim=1)
-    return cost, path.goal_s - s, tangent
+    return cost, path.goal_s - s, tx, ty
 
 
-def reference_speed(remaining: torch.Tensor, v_ref: float, goal_decel: float) -> torch.Tensor:
+def reference_speed(remaining: torch.Tensor, v_ref: float, goal_decel: float):
     """``v_ref`` capped at ``sqrt(2 goal_decel remaining)`` so that the robot slows down into the goal. [K, T]."""
     if goal_decel <= 0.0:
-        return torch.full_like(remaining, v_ref)
+        return v_ref
     return torch.clamp(torch.sqrt(2.0 * goal_decel * remaining.clamp_min(0.0)), max=v_ref)
 
 
-def along_path_speed(speed: torch.Tensor, heading: torch.Tensor, tangent: torch.Tensor) -> torch.Tensor:
-    """Signed speed along the path ``v cos(psi - path direction)`` [K, T]: speed, heading [K, T], tangent [K, T, 2]."""
-    return speed * (torch.cos(heading) * tangent[..., 0] + torch.sin(heading) * tangent[..., 1])
+def along_path_speed(speed: torch.Tensor, heading: torch.Tensor, tx, ty) -> torch.Tensor:
+    """Signed speed along the path ``v cos(psi - path direction)`` [K, T]; tangent ``(tx, ty)`` floats or [K, T]."""
+    return speed * (torch.cos(heading) * tx + torch.sin(heading) * ty)
 
 
 def speed_cost(velocity: torch.Tensor, v_ref, weight: float) -> torch.Tensor:
@@ -103,39 +104,40 @@ class Walls:
     def empty(self) -> bool:
         return self.y_min is None and self.y_max is None and self._start.shape[0] == 0
 
-    def violation(self, positions: torch.Tensor) -> torch.Tensor:
-        """Depth [m] by which positions ``[K, T, 2]`` come closer than ``margin`` to any wall -> [K, T] (>= 0)."""
-        depth = torch.zeros(positions.shape[:-1], dtype=positions.dtype, device=positions.device)
-        y = positions[..., 1]
+    def violation(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Depth [m] by which points ``(x, y)`` [K, T] come closer than ``margin`` to any wall -> [K, T] (>= 0)."""
+        depth = torch.zeros_like(x)
         if self.y_min is not None:
             depth = torch.maximum(depth, (self.y_min + self.margin) - y)
         if self.y_max is not None:
             depth = torch.maximum(depth, y - (self.y_max - self.margin))
         if self._start.shape[0]:
-            rel = positions.unsqueeze(-2) - self._start  # [K, T, W, 2]
-            tau = ((rel * self._vec).sum(-1) * self._inv_len2).clamp(0.0, 1.0)
-            diff = rel - tau.unsqueeze(-1) * self._vec
-            dist = torch.linalg.vector_norm(diff, dim=-1).min(dim=-1).values
+            rx = x.unsqueeze(-1) - self._start[:, 0]  # [K, T, W]
+            ry = y.unsqueeze(-1) - self._start[:, 1]
+            vx, vy = self._vec[:, 0], self._vec[:, 1]
+            tau = ((rx * vx + ry * vy) * self._inv_len2).clamp(0.0, 1.0)
+            dx, dy = rx - tau * vx, ry - tau * vy
+            dist = (dx * dx + dy * dy).amin(dim=-1).sqrt()
             depth = torch.maximum(depth, self.margin - dist)
         return depth.clamp_min(0.0)
 
 
-def wall_cost(positions: torch.Tensor, walls: Walls, hard_weight: float, soft_weight: float) -> torch.Tensor:
-    """``C_walls`` = sum_t (hard * 1[violation > 0] + soft * violation); ``positions`` [K, T, 2] -> [K]."""
+def wall_cost(x: torch.Tensor, y: torch.Tensor, walls: Walls, hard_weight: float, soft_weight: float) -> torch.Tensor:
+    """``C_walls`` = sum_t (hard * 1[violation > 0] + soft * violation) for points ``(x, y)`` [K, T] -> [K]."""
     if walls.empty:
-        return torch.zeros(positions.shape[0], dtype=positions.dtype, device=positions.device)
-    depth = walls.violation(positions)
+        return torch.zeros(x.shape[0], dtype=x.dtype, device=x.device)
+    depth = walls.violation(x, y)
     return hard_weight * (depth > 0).to(depth.dtype).sum(dim=1) + soft_weight * depth.sum(dim=1)
 
 
-def clearance_to_agents(positions: torch.Tensor, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
+def clearance_to_agents(x: torch.Tensor, y: torch.Tensor, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
     """Smallest ``|q_t - c_t| - r`` over agents.
 
-    ``positions`` [K, T, 2], ``centres`` [A, T, 2], ``radii`` [A] -> [K, T] [m].
+    ``x``, ``y`` [K, T] rollout positions, ``centres`` [A, T, 2], ``radii`` [A] -> [K, T] [m].
     """
-    diff = positions.unsqueeze(2) - centres.transpose(0, 1).unsqueeze(0)  # [K, T, A, 2]
-    dist = torch.linalg.vector_norm(diff, dim=-1) - radii
-    return dist.min(dim=-1).values
+    dx = x.unsqueeze(-1) - centres[..., 0].t()  # [K, T, A]
+    dy = y.unsqueeze(-1) - centres[..., 1].t()
+    return ((dx * dx + dy * dy).sqrt() - radii).amin(dim=-1)
 
 
 def proximity_cost(

@@ -84,7 +84,8 @@ class TemperatureAdapter:
 
 def weighted_controls(weights: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
     """``U* = sum_k w_k V_k``: ``weights`` [K], ``controls`` [K, T, n_u] -> [T, n_u]."""
-    return torch.einsum("k,ktu->tu", weights, controls)
+    k, steps, n_u = controls.shape
+    return torch.mv(controls.reshape(k, steps * n_u).t(), weights).reshape(steps, n_u)
 
 
 def shift_controls(controls: torch.Tensor) -> torch.Tensor:

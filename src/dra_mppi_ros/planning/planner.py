@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from dra_mppi_ros.configuration import ConfigError, load_yaml
-from dra_mppi_ros.dynamics import UnicycleLimits, UnicycleModel
+from dra_mppi_ros.dynamics import Trajectories, UnicycleLimits, UnicycleModel
 from dra_mppi_ros.planning.agents import PlanningAgents, empty_agents, prepare_agents
 from dra_mppi_ros.planning.config import merge_config, validate_planner_config
 from dra_mppi_ros.planning.costs import (
@@ -52,7 +52,7 @@ from dra_mppi_ros.planning.result import (
     PlanResult,
 )
 from dra_mppi_ros.sampling import HaltonSplineNoise
-from dra_mppi_ros.types import STATE_OMEGA, STATE_PSI, STATE_V, MixturePrediction
+from dra_mppi_ros.types import STATE_OMEGA, STATE_V, MixturePrediction
 
 #: ``estimator_factory(method, device=, dtype=, n_mc=, seed=)`` -> callable
 #: ``(positions [K, T, 2], means, covariances, weights, radius) -> cp [K, T]`` (see dra_mppi_ros.risk).
@@ -185,16 +185,16 @@ class MppiPlanner:
         return self.model.step(state, control, self.dt)[[STATE_V, STATE_OMEGA]]
 
     # ------------------------------------------------------------------ agent term (per variant)
-    def _agent_terms(self, positions: torch.Tensor, agents: PlanningAgents, for_plan: bool):
-        """The agent cost term for rollout positions [K, T, 2].
+    def _agent_terms(self, traj: Trajectories, agents: PlanningAgents, for_plan: bool):
+        """The agent cost term for K rollouts.
 
         Returns ``(cost [K], over [K] bool, cp [K, T] or None)``: ``over`` marks rollouts that violate the
         variant's safety criterion (CP > sigma at some step; overlap with a mean agent for vanilla MPPI);
         ``for_plan`` selects the estimator kept for the applied plan.
         """
-        k = positions.shape[0]
-        zeros = torch.zeros(k, dtype=positions.dtype, device=positions.device)
-        return zeros, torch.zeros(k, dtype=torch.bool, device=positions.device), None
+        k = traj.x.shape[0]
+        zeros = torch.zeros(k, dtype=traj.x.dtype, device=traj.x.device)
+        return zeros, torch.zeros(k, dtype=torch.bool, device=traj.x.device), None
 
     # ------------------------------------------------------------------ the step
     def plan(
@@ -234,42 +234,39 @@ class MppiPlanner:
             parts.append(self._warm.unsqueeze(0))
         return torch.cat(parts, dim=0)
 
-    def _costs(self, states: torch.Tensor, start_s: float, segments: torch.Tensor) -> torch.Tensor:
-        """Every cost term except the agents': tracking, speed, rotation, walls. ``states`` [K, T+1, 5] -> [K]."""
+    def _costs(self, traj: Trajectories, start_s: float, segments: torch.Tensor) -> torch.Tensor:
+        """Every cost term except the agents': tracking, speed, overspeed, rotation, walls -> [K]."""
         w = self.weights
-        positions = states[:, 1:, :2]
+        x, y, v = traj.x[:, 1:], traj.y[:, 1:], traj.v[:, 1:]
         target = start_s + w["v_ref"] * self.horizon * self.dt
-        cost, remaining, tangent = tracking_cost(
-            positions, self.path, start_s, w["progress"], w["lateral"], segments, target
-        )
+        cost, remaining, tx, ty = tracking_cost(x, y, self.path, start_s, w["progress"], w["lateral"], segments, target)
         v_ref = reference_speed(remaining, w["v_ref"], w["goal_decel"])
-        v_along = along_path_speed(states[:, 1:, STATE_V], states[:, 1:, STATE_PSI], tangent)
-        cost = cost + speed_cost(v_along, v_ref, w["speed"])
-        cost = cost + rotation_cost(states[:, 1:, STATE_OMEGA], w["rotation"])
+        cost = cost + speed_cost(along_path_speed(v, traj.psi[:, 1:], tx, ty), v_ref, w["speed"])
+        cost = cost + rotation_cost(traj.omega[:, 1:], w["rotation"])
         if w["overspeed"] > 0.0:
-            excess = (states[:, 1:, STATE_V] - self.model.limits.v_max).clamp_min(0.0)
-            cost = cost + w["overspeed"] * excess.sum(dim=1)
-        return cost + wall_cost(positions, self.walls, w["wall_hard"], w["wall_soft"])
+            cost = cost + w["overspeed"] * (v - self.model.limits.v_max).clamp_min(0.0).sum(dim=1)
+        if not self.walls.empty:
+            cost = cost + wall_cost(x, y, self.walls, w["wall_hard"], w["wall_soft"])
+        return cost
 
     def _rollout_plan(self, state_t: torch.Tensor, controls: torch.Tensor, agents: PlanningAgents):
         """Roll one control sequence [T, 2] out within the hard bounds and evaluate its agent term.
 
-        Returns ``(states [1, T+1, 5], realised controls [T, 2], over: bool, cp [T] numpy or None)``.
+        Returns ``(states [T+1, 5], realised controls [T, 2], over: bool, cp [T] numpy or None)``.
         """
-        plan_states, plan_applied = self.model.rollout(state_t, controls.unsqueeze(0), self.dt)
-        _, over, cp = self._agent_terms(plan_states[:, 1:, :2].contiguous(), agents, for_plan=True)
+        traj, applied = self.model.rollout_components(state_t, controls.unsqueeze(0), self.dt)
+        _, over, cp = self._agent_terms(traj, agents, for_plan=True)
         cp_np = None if cp is None else cp[0].detach().cpu().numpy().astype(float)
-        return plan_states, plan_applied[0], bool(over[0]), cp_np
+        return traj.stacked()[0], applied[0], bool(over[0]), cp_np
 
     def _mppi_step(self, state: np.ndarray, agents: PlanningAgents, start: float) -> PlanResult:
         state_t = torch.as_tensor(state, dtype=self.dtype, device=self.device)
         controls = self._sample_controls(state)
-        states, applied = self.model.rollout(state_t, controls, self.dt, speed_limit=self._sample_speed_limit)
-        positions = states[:, 1:, :2].contiguous()
+        traj, applied = self.model.rollout_components(state_t, controls, self.dt, self._sample_speed_limit)
         start_s, _ = self.path.project_point(state[:2])
         segments = self.path.segment_window(state[:2], self._reach)
-        costs = self._costs(states, start_s, segments)
-        agent_cost, over, _ = self._agent_terms(positions, agents, for_plan=False)
+        costs = self._costs(traj, start_s, segments)
+        agent_cost, over, _ = self._agent_terms(traj, agents, for_plan=False)
         costs = sanitize_costs(costs + agent_cost)
         weights, eta, rho = self.temperature.weights(costs)
         n_top = min(self.config["top_samples"], costs.shape[0])
@@ -287,7 +284,8 @@ class MppiPlanner:
         self._warm = shift_controls(plan_controls)
         self.steps += 1
         top_costs, top_idx = top_costs[:n_top], top_idx[:n_top]
-        command = plan_states[0, 1, [STATE_V, STATE_OMEGA]].detach().cpu().numpy().astype(float)
+        plan_np = plan_states.detach().cpu().numpy().astype(float)
+        command = plan_np[1, [STATE_V, STATE_OMEGA]].copy()
         diag = PlanDiagnostics(
             planner=self.name, estimator=self.estimator_name, beta=float(self.temperature.beta), eta=eta,
             min_cost=rho, samples_over_threshold=int(over.sum()), num_samples=int(costs.shape[0]),
@@ -316,8 +314,8 @@ class MppiPlanner:
         return PlanResult(
             command=command,
             controls=plan_controls.detach().cpu().numpy().astype(float),
-            states=plan_states[0].detach().cpu().numpy().astype(float),
-            top_states=states[top_idx].detach().cpu().numpy().astype(float),
+            states=plan_np,
+            top_states=traj.take(top_idx).stacked().detach().cpu().numpy().astype(float),
             top_costs=top_costs.detach().cpu().numpy().astype(float),
             diagnostics=diag,
             cp=cp,
@@ -390,14 +388,14 @@ class DraMppiPlanner(MppiPlanner):
         cp = torch.as_tensor(cp, dtype=positions.dtype, device=positions.device)
         return torch.nan_to_num(cp, nan=1.0, posinf=1.0, neginf=0.0).clamp(0.0, 1.0)
 
-    def _agent_terms(self, positions: torch.Tensor, agents: PlanningAgents, for_plan: bool):
+    def _agent_terms(self, traj: Trajectories, agents: PlanningAgents, for_plan: bool):
         if agents.num_agents == 0:
-            cost, over, _ = super()._agent_terms(positions, agents, for_plan)
-            return cost, over, torch.zeros(positions.shape[:2], dtype=positions.dtype, device=positions.device)
-        cp = self._cp(self.plan_estimator if for_plan else self.estimator, positions, agents)
+            cost, over, _ = super()._agent_terms(traj, agents, for_plan)
+            return cost, over, torch.zeros_like(traj.x[:, 1:])
+        cp = self._cp(self.plan_estimator if for_plan else self.estimator, traj.positions(), agents)
         w = self.weights
         cost = risk_cost(cp, self.threshold, w["risk_soft"], w["risk_hard"])
-        return cost, (cp > self.threshold).any(dim=1), cp
+        return cost, cp.amax(dim=1) > self.threshold, cp
 
 
 class VanillaMppiPlanner(MppiPlanner):
@@ -424,14 +422,14 @@ class VanillaMppiPlanner(MppiPlanner):
         radii = agents.radii.unsqueeze(1).expand(n, m).reshape(-1)[keep]
         return centres, radii
 
-    def _agent_terms(self, positions: torch.Tensor, agents: PlanningAgents, for_plan: bool):
+    def _agent_terms(self, traj: Trajectories, agents: PlanningAgents, for_plan: bool):
         if agents.num_agents == 0:
-            return super()._agent_terms(positions, agents, for_plan)
+            return super()._agent_terms(traj, agents, for_plan)
         centres, radii = self._centres(agents)
-        clearance = clearance_to_agents(positions, centres, radii)
+        clearance = clearance_to_agents(traj.x[:, 1:], traj.y[:, 1:], centres, radii)
         w = self.weights
         cost = proximity_cost(clearance, w["collision"], w["proximity"], w["proximity_margin"])
-        return cost, (clearance < 0).any(dim=1), None
+        return cost, clearance.amin(dim=1) < 0, None
 
 
 PLANNERS = {"dra_mppi": DraMppiPlanner, "vanilla_mppi": VanillaMppiPlanner}

@@ -86,26 +86,44 @@ class ReferencePath:
     def project(
         self, positions: torch.Tensor, segments: Optional[torch.Tensor] = None
     ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Arc length ``s`` [...], lateral distance [...] and unit path tangent [..., 2] at positions ``[..., 2]``.
+        """Arc length ``s`` [...], lateral distance [...] and unit path tangent [..., 2] at positions ``[..., 2]``."""
+        s, lateral, tx, ty = self.project_xy(positions[..., 0], positions[..., 1], segments)
+        tangent = torch.stack(torch.broadcast_tensors(torch.as_tensor(tx, dtype=s.dtype, device=s.device),
+                                                      torch.as_tensor(ty, dtype=s.dtype, device=s.device), s)[:2], -1)
+        return s, lateral, tangent
 
-        ``segments``: indices to consider (:meth:`segment_window`), default all. Cost O(positions x segments).
+    def project_xy(self, x: torch.Tensor, y: torch.Tensor, segments: Optional[torch.Tensor] = None):
+        """Projection of points ``(x, y)`` (two tensors of one shape [...]) onto the path.
+
+        Returns ``(s, lateral, tx, ty)``: arc length [m] and distance to the path [m], each [...], and the
+        unit tangent of the closest segment (floats for a one-segment window, else [...] tensors).
+        ``segments``: indices to consider (:meth:`segment_window`), default all. Cost O(points x segments).
         """
         if segments is None or segments.numel() == self.num_segments:
             start, vec, inv_len2, length, s0 = self._t_start, self._t_vec, self._t_inv_len2, self._t_len, self._t_s0
+            index = np.arange(self.num_segments)
         else:
             start, vec = self._t_start[segments], self._t_vec[segments]
             inv_len2, length, s0 = self._t_inv_len2[segments], self._t_len[segments], self._t_s0[segments]
+            index = segments.cpu().numpy()
         if start.shape[0] == 1:
-            rel = positions - start[0]
-            tau = ((rel * vec[0]).sum(-1) * inv_len2[0]).clamp(0.0, 1.0)
-            diff = rel - tau.unsqueeze(-1) * vec[0]
-            tangent = (vec[0] / length[0]).expand(positions.shape)
-            return s0[0] + tau * length[0], torch.linalg.vector_norm(diff, dim=-1), tangent
-        rel = positions.unsqueeze(-2) - start  # [..., S, 2]
-        tau = ((rel * vec).sum(-1) * inv_len2).clamp(0.0, 1.0)  # [..., S]
-        diff = rel - tau.unsqueeze(-1) * vec
-        dist2 = (diff * diff).sum(-1)
+            i = int(index[0])
+            ax, ay = float(self.seg_start[i, 0]), float(self.seg_start[i, 1])
+            vx, vy = float(self.seg_vec[i, 0]), float(self.seg_vec[i, 1])
+            seg_len = float(self.seg_len[i])
+            rx, ry = x - ax, y - ay
+            tau = ((rx * vx + ry * vy) * (1.0 / seg_len**2)).clamp(0.0, 1.0)
+            dx, dy = rx - tau * vx, ry - tau * vy
+            lateral = (dx * dx + dy * dy).sqrt()
+            return float(self.seg_s0[i]) + tau * seg_len, lateral, vx / seg_len, vy / seg_len
+        rx = x.unsqueeze(-1) - start[:, 0]  # [..., S]
+        ry = y.unsqueeze(-1) - start[:, 1]
+        vx, vy = vec[:, 0], vec[:, 1]
+        tau = ((rx * vx + ry * vy) * inv_len2).clamp(0.0, 1.0)
+        dx, dy = rx - tau * vx, ry - tau * vy
+        dist2 = dx * dx + dy * dy
         best = torch.argmin(dist2, dim=-1, keepdim=True)
         s = torch.gather(s0 + tau * length, -1, best).squeeze(-1)
-        tangent = (vec / length.unsqueeze(-1))[best.squeeze(-1)]
-        return s, torch.gather(dist2, -1, best).squeeze(-1).clamp_min(0.0).sqrt(), tangent
+        lateral = torch.gather(dist2, -1, best).squeeze(-1).sqrt()
+        best = best.squeeze(-1)
+        return s, lateral, (vx / length)[best], (vy / length)[best]

@@ -76,11 +76,11 @@ class HaltonSplineNoise:
         self.num_knots = matrix.shape[1]
         dims = self.num_knots * self.num_controls
         uniform = qmc.Halton(d=dims, scramble=True, seed=self.seed).random(self.num_samples)
-        self._uniform = torch.as_tensor(uniform, dtype=torch.float64, device=self.device)
-        self._matrix = torch.as_tensor(matrix, dtype=dtype, device=self.device)
+        self._uniform = torch.as_tensor(uniform, dtype=dtype, device=self.device)
+        self._matrix_t = torch.as_tensor(matrix.T.copy(), dtype=dtype, device=self.device)  # [n_knots, T]
         self._std = torch.as_tensor(std_np, dtype=dtype, device=self.device)
         knots = norm.ppf(np.clip(uniform, _EPS, 1.0 - _EPS))
-        knots = knots.reshape(self.num_samples, self.num_knots, self.num_controls)
+        knots = knots.reshape(self.num_samples, self.num_controls, self.num_knots)
         self._fixed = self._to_noise(torch.as_tensor(knots, dtype=dtype, device=self.device))
         self._generator = torch.Generator(device=self.device)
         self.reset()
@@ -90,16 +90,17 @@ class HaltonSplineNoise:
         self._generator.manual_seed(self.seed + 7919)
 
     def _to_noise(self, knots: torch.Tensor) -> torch.Tensor:
-        """Knot values [K, n_knots, n_u] -> scaled noise [K, T, n_u]."""
-        return torch.einsum("tj,kju->ktu", self._matrix, knots) * self._std
+        """Knot values [K, n_u, n_knots] -> scaled noise [K, T, n_u] (one [K n_u, n_knots] x [n_knots, T] product)."""
+        k, n_u, n_knots = knots.shape
+        flat = torch.mm(knots.reshape(k * n_u, n_knots), self._matrix_t)  # [K n_u, T]
+        return flat.reshape(k, n_u, -1).transpose(1, 2) * self._std
 
     def sample(self) -> torch.Tensor:
         """Noise [K, T, n_u] for this step (the same tensor every call unless ``shift_each_step``; do not modify)."""
         if not self.shift_each_step:
             return self._fixed
-        shift = torch.rand(
-            self._uniform.shape[1], generator=self._generator, dtype=torch.float64, device=self.device
-        )
-        uniform = torch.remainder(self._uniform + shift, 1.0).clamp(_EPS, 1.0 - _EPS)
-        knots = torch.special.ndtri(uniform).to(self.dtype)
-        return self._to_noise(knots.reshape(self.num_samples, self.num_knots, self.num_controls))
+        shift = torch.rand(self._uniform.shape[1], generator=self._generator, dtype=self._uniform.dtype,
+                           device=self.device)
+        uniform = torch.remainder(self._uniform + shift, 1.0).clamp_(_EPS, 1.0 - _EPS)
+        knots = torch.erfinv(uniform.mul_(2.0).sub_(1.0)).mul_(np.sqrt(2.0))  # Gaussian inverse CDF
+        return self._to_noise(knots.reshape(self.num_samples, self.num_controls, self.num_knots))
