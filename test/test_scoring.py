@@ -227,6 +227,11 @@ def test_invalid_scenario_and_non_bag_files(tmp_path):
     score = score_bag(path, CONFIG)
     assert score.error_kind == "invalid_scenario" and "robbot" in score.error and path in score.error
 
+    for text, problem in (("robot: [unclosed\n", "invalid YAML"), ("- a list\n", "expected a YAML mapping")):
+        path = write_run_bag(str(tmp_path / "yaml.bag"), scenario(), clean_run(), scenario_text=text)
+        score = score_bag(path, CONFIG)
+        assert score.error_kind == "invalid_scenario" and problem in score.error and path in score.error
+
     garbage = tmp_path / "garbage.bag"
     garbage.write_bytes(b"#ROSBAG V2.0\n" + b"\x00\x13" * 100)
     assert score_bag(str(garbage), CONFIG).error_kind == "corrupt"

@@ -1,12 +1,14 @@
 """Offline evaluation of run bags with rosbags alone (no rospy, no genpy): read, score, aggregate, plot.
 
-- :mod:`.bag_reader`: :func:`read_run` -> :class:`RunRecording` (numpy arrays, header stamps).
+- :mod:`.bag_reader`: :func:`read_run` -> :class:`RunRecording` (numpy arrays, header stamps); the high-rate
+  topics are decoded by :mod:`.records` (straight from the bytes for the known definitions).
 - :mod:`.metrics`: :func:`score_recording` -> :class:`RunScore` (definitions in its docstring).
 - :mod:`.collision_probability`: the a-posteriori joint CP per control step.
 - :mod:`.scoring`: :func:`score_bags` over many bags in worker processes, failures as error rows.
 - :mod:`.aggregate`, :mod:`.tables`, :mod:`.plots`: Tables I/II (markdown, CSV) and box plots.
 - :mod:`.cli` (``scripts/score_bags``), :mod:`.experiments` (``scripts/run_paper_experiments``),
-  :mod:`.benchmark` (``scripts/benchmark_scoring``).
+  :mod:`.benchmark` (``scripts/benchmark_scoring``); :mod:`.synthetic` writes bags with known content;
+  :mod:`.paper_reference` holds the paper's figures, :mod:`.provenance` the commit and machine.
 """
 
 from __future__ import annotations

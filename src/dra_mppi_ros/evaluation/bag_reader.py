@@ -10,13 +10,15 @@ Failures raise the :mod:`.errors` classes, each naming the file and the cause.
 
 from __future__ import annotations
 
-import math
+import contextlib
+import gc
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping, Tuple
 
 import numpy as np
+import yaml
 from rosbags.highlevel import AnyReader
 
 from dra_mppi_ros.configuration import ConfigError
@@ -28,6 +30,7 @@ from dra_mppi_ros.evaluation.errors import (
     MissingScenarioError,
     MissingTopicError,
 )
+from dra_mppi_ros.evaluation.records import MESSAGE_RECORDS, RAW_DECODERS, header_stamp
 from dra_mppi_ros.simulation.scenario import Scenario
 
 
@@ -108,12 +111,6 @@ class RunRecording:
         return self.status.planners[0] if self.status.planners else ""
 
 
-def stamp_seconds(header) -> float:
-    """A std_msgs/Header's stamp in seconds."""
-    stamp = header.stamp
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
 def read_run(path: str, topics: Mapping[str, str]) -> RunRecording:
     """Read one bag. ``topics`` maps the roles ``scenario``, ``odom``, ``ground_truth``, ``predictions``,
     ``status`` to topic names (``SCORING_SCHEMA['topics']``).
@@ -142,8 +139,10 @@ def read_run(path: str, topics: Mapping[str, str]) -> RunRecording:
             role_of = {name: role for role, name in topics.items()}
             connections = [c for c in reader.connections if c.topic in role_of]
             deserialize = _deserializer(reader, connections)
-            for connection, _, raw in reader.messages(connections=connections):
-                messages[role_of[connection.topic]].append(deserialize(raw, connection.msgtype))
+            decoders = {c.id: _decoder(role_of[c.topic], c, deserialize) for c in connections}
+            with _gc_paused():  # tens of thousands of small objects, none of them cyclic garbage
+                for connection, _, raw in reader.messages(connections=connections):
+                    messages[role_of[connection.topic]].append(decoders[connection.id](raw))
     except (MissingScenarioError, MissingTopicError):
         raise
     except Exception as exc:  # rosbags raises several types for damaged files (ReaderError, struct, lz4 ...)
@@ -158,6 +157,18 @@ def read_run(path: str, topics: Mapping[str, str]) -> RunRecording:
         predictions=[_prediction_step(path, m, topics["predictions"]) for m in messages["predictions"]],
         status=_status(messages["status"]),
     )
+
+
+def _decoder(role: str, connection: Any, deserialize: Callable[[bytes, str], Any]) -> Callable[[bytes], Any]:
+    """Raw bytes -> what the role's extractor takes: a record (:mod:`.records`) for the high-rate topics (from
+    the bytes when the definition is the known one, else from the deserialized message), else the message."""
+    if role not in MESSAGE_RECORDS:
+        return lambda raw: deserialize(raw, connection.msgtype)
+    fast = RAW_DECODERS.get((connection.msgtype, connection.digest))
+    if fast is not None:
+        return fast
+    record = MESSAGE_RECORDS[role]
+    return lambda raw: record(deserialize(raw, connection.msgtype))
 
 
 #: Type stores whose generated deserializers are reused across bags with the same definitions (per process).
@@ -177,12 +188,32 @@ def _deserializer(reader: AnyReader, connections: List[Any]) -> Callable[[bytes,
     return store.deserialize_ros1
 
 
+@contextlib.contextmanager
+def _gc_paused():
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def _scenario(path: str, msgs: List[Any], topic: str) -> Scenario:
     text = msgs[0].data
     if not text.strip():
         raise MissingScenarioError(path, "%s is empty" % topic)
     try:
-        return Scenario.from_yaml_text(text, source=topic)
+        data = yaml.load(text, Loader=_YAML_LOADER)  # as Scenario.from_yaml_text, with libyaml when present
+    except yaml.YAMLError as exc:
+        raise InvalidScenarioError(path, "%s: invalid YAML: %s" % (topic, exc)) from None
+    if not isinstance(data, dict):
+        raise InvalidScenarioError(path, "%s: expected a YAML mapping" % topic)
+    try:
+        return Scenario.from_dict(data, source=topic)
     except ConfigError as exc:
         raise InvalidScenarioError(path, str(exc)) from None
 
@@ -201,36 +232,31 @@ def _order(stamps: np.ndarray) -> np.ndarray:
     return order[keep]
 
 
-def _odometry(path: str, msgs: List[Any], topic: str) -> OdometryTrack:
-    values = np.empty((len(msgs), 5))
-    for i, m in enumerate(msgs):
-        p = m.pose.pose
-        q = p.orientation
-        values[i] = (stamp_seconds(m.header), p.position.x, p.position.y,
-                     math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)),
-                     m.twist.twist.linear.x)
+def _odometry(path: str, records: List[Tuple[float, ...]], topic: str) -> OdometryTrack:
+    values = np.array(records, dtype=float).reshape(len(records), 8)  # stamp, x, y, qx, qy, qz, qw, vx
     _require_finite(path, values, topic)
     values = values[_order(values[:, 0])]
-    return OdometryTrack(values[:, 0], values[:, 1:3].copy(), values[:, 3].copy(), values[:, 4].copy())
+    qx, qy, qz, qw = values[:, 3], values[:, 4], values[:, 5], values[:, 6]
+    yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return OdometryTrack(values[:, 0].copy(), values[:, 1:3].copy(), yaw, values[:, 7].copy())
 
 
-def _crowd(path: str, msgs: List[Any], topic: str) -> CrowdTrack:
-    stamps = np.array([stamp_seconds(m.header) for m in msgs])
+def _crowd(path: str, records: List[Tuple[float, List[Tuple[int, float, float, float]]]], topic: str) -> CrowdTrack:
+    stamps = np.array([r[0] for r in records], dtype=float)
     column: Dict[int, int] = {}
     rows, cols, values = [], [], []
-    for i, m in enumerate(msgs):
-        for agent in m.agents:
-            j = column.setdefault(int(agent.id), len(column))
-            position = agent.pose.position
+    for i, (_, agents) in enumerate(records):
+        for agent_id, x, y, radius in agents:
             rows.append(i)
-            cols.append(j)
-            values.append((position.x, position.y, agent.radius))
-    positions = np.full((len(msgs), len(column), 2), np.nan)
+            cols.append(column.setdefault(int(agent_id), len(column)))
+            values.append((x, y, radius))
+    positions = np.full((len(records), len(column), 2), np.nan)
     radii = np.zeros(len(column))
     if values:
         table = np.array(values, dtype=float)
-        if not np.all(np.isfinite(table[:, :2])):
-            k = int(np.flatnonzero(~np.all(np.isfinite(table[:, :2]), axis=1))[0])
+        finite = np.all(np.isfinite(table[:, :2]), axis=1)
+        if not np.all(finite):
+            k = int(np.flatnonzero(~finite)[0])
             pid = [a for a, c in column.items() if c == cols[k]][0]
             raise InvalidMessageError(path, "%s: non-finite position of pedestrian %d at t=%.3f s"
                                       % (topic, pid, stamps[rows[k]]))
@@ -242,39 +268,38 @@ def _crowd(path: str, msgs: List[Any], topic: str) -> CrowdTrack:
     return CrowdTrack(stamps[order], ids_unsorted[by_id], positions[order][:, by_id], radii[by_id])
 
 
-def _prediction_step(path: str, msg: Any, topic: str) -> PredictionStep:
-    stamp = stamp_seconds(msg.header)
-    agents = msg.predictions
+def _prediction_step(path: str, record: Tuple[float, List[Tuple[Any, ...]]], topic: str) -> PredictionStep:
+    stamp, agents = record
     n_m = 1
-    for p in agents:
-        modes, steps = len(p.weights), int(p.steps)
-        if modes < 1 or steps < 1 or p.means.size != modes * steps * 2 or p.covariances.size != modes * steps * 4:
+    for agent_id, _, _, steps, weights, means, covariances in agents:
+        modes = weights.shape[0]
+        if modes < 1 or steps < 1 or means.size != modes * steps * 2 or covariances.size != modes * steps * 4:
             raise InvalidMessageError(path, "%s at t=%.3f s: agent %d has %d weights, %d steps, %d means and %d "
                                       "covariance values (expected N_m*T*2 and N_m*T*4)"
-                                      % (topic, stamp, p.id, modes, steps, p.means.size, p.covariances.size))
+                                      % (topic, stamp, agent_id, modes, steps, means.size, covariances.size))
         n_m = max(n_m, modes)
     n = len(agents)
-    means = np.zeros((n, n_m, 2))
-    covariances = np.tile(np.eye(2), (n, n_m, 1, 1))  # padded modes: weight 0, a valid covariance
-    weights = np.zeros((n, n_m))
+    means0 = np.zeros((n, n_m, 2))
+    covariances0 = np.tile(np.eye(2), (n, n_m, 1, 1))  # padded modes: weight 0, a valid covariance
+    weights0 = np.zeros((n, n_m))
     scalars = np.empty((n, 3))  # id, radius, dt
-    for o, p in enumerate(agents):
-        modes, steps = len(p.weights), int(p.steps)
-        means[o, :modes] = p.means.reshape(modes, steps, 2)[:, 0]
-        covariances[o, :modes] = p.covariances.reshape(modes, steps, 2, 2)[:, 0]
-        weights[o, :modes] = p.weights
-        scalars[o] = (p.id, p.radius, p.dt)
+    for o, (agent_id, radius, dt, steps, weights, means, covariances) in enumerate(agents):
+        modes = weights.shape[0]
+        means0[o, :modes] = means.reshape(modes, steps, 2)[:, 0]
+        covariances0[o, :modes] = covariances.reshape(modes, steps, 2, 2)[:, 0]
+        weights0[o, :modes] = weights
+        scalars[o] = (agent_id, radius, dt)
     # as the planner does: an agent with a non-finite forecast (or dt <= 0) is left out and counted
-    valid = (np.all(np.isfinite(means.reshape(n, n_m * 2)), axis=1)
-             & np.all(np.isfinite(covariances.reshape(n, n_m * 4)), axis=1)
-             & np.all(np.isfinite(weights), axis=1) & np.all(np.isfinite(scalars), axis=1) & (scalars[:, 2] > 0))
+    valid = (np.all(np.isfinite(means0.reshape(n, n_m * 2)), axis=1)
+             & np.all(np.isfinite(covariances0.reshape(n, n_m * 4)), axis=1)
+             & np.all(np.isfinite(weights0), axis=1) & np.all(np.isfinite(scalars), axis=1) & (scalars[:, 2] > 0))
     dts = scalars[valid, 2]
     if dts.size and float(np.max(dts) - np.min(dts)) > 1e-9:
         raise InvalidMessageError(path, "%s at t=%.3f s: agents disagree on the step dt (%s)"
                                   % (topic, stamp, sorted(set(dts.tolist()))))
     return PredictionStep(stamp, float(dts[0]) if dts.size else float("nan"),
-                          np.array([agents[o].id for o in np.flatnonzero(valid)], dtype=np.int64),
-                          means[valid], covariances[valid], weights[valid], scalars[valid, 1],
+                          np.array([agents[o][0] for o in np.flatnonzero(valid)], dtype=np.int64),
+                          means0[valid], covariances0[valid], weights0[valid], scalars[valid, 1],
                           int(n - np.count_nonzero(valid)))
 
 
@@ -283,7 +308,7 @@ def _status(msgs: List[Any]) -> StatusTrack:
     for m in msgs:
         if m.planner and m.planner not in planners:
             planners.append(m.planner)
-    stamps = np.array([stamp_seconds(m.header) for m in msgs])
+    stamps = np.array([header_stamp(m.header) for m in msgs])
     order = np.argsort(stamps, kind="stable")
     compute = np.array([m.compute_time for m in msgs], dtype=float)
     codes = np.array([m.status for m in msgs], dtype=np.int64)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -20,6 +19,7 @@ from typing import List, Optional
 import numpy as np
 
 from dra_mppi_ros.evaluation.config import load_scoring_config
+from dra_mppi_ros.evaluation.provenance import cpu_model
 from dra_mppi_ros.evaluation.scoring import score_bags
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, straight_robot, write_run_bag
 from dra_mppi_ros.simulation.scenario import Scenario
@@ -78,10 +78,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     failed = [s.error for s in scores if s.failed]
     print(json.dumps({
         "bags": args.bags, "duration_s": args.duration, "pedestrians": args.pedestrians,
-        "jobs": args.jobs or os.cpu_count(), "cpu": platform.processor() or platform.machine(),
+        "jobs": args.jobs or os.cpu_count(), "cpu": cpu_model(),
         "cores": os.cpu_count(), "write_s": round(written, 2), "score_s": round(elapsed, 2),
         "per_bag_ms": round(1e3 * elapsed / max(args.bags, 1), 1), "failed": len(failed),
-        "target_s": 30.0, "within_target": bool(elapsed <= 30.0 * args.bags / 100.0),
+        "load_average_1min": round(os.getloadavg()[0], 2), "target_s": 30.0,
+        "within_target": bool(elapsed <= 30.0 * args.bags / 100.0),
     }))
     for error in failed[:5]:
         print(error, file=sys.stderr)

@@ -21,8 +21,6 @@ import json
 import math
 import multiprocessing
 import os
-import platform
-import subprocess
 import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
@@ -33,6 +31,7 @@ from dra_mppi_ros.evaluation.config import load_scoring_config
 from dra_mppi_ros.evaluation.metrics import RunScore
 from dra_mppi_ros.evaluation.paper_reference import PAPER_TABLES, paper_cells
 from dra_mppi_ros.evaluation.plots import box_plots
+from dra_mppi_ros.evaluation.provenance import git_commit, machine_description
 from dra_mppi_ros.evaluation.scoring import score_bags
 from dra_mppi_ros.evaluation.tables import (
     MODEL_TITLES,
@@ -237,48 +236,6 @@ def read_outcomes(path: str) -> List[Dict[str, Any]]:
 
 
 # ---- report ----------------------------------------------------------------------------------------------
-
-def git_commit(directory: str = ".") -> str:
-    """``<sha> (<subject>)``, with ``+ uncommitted changes`` when the work tree is dirty; ``unknown`` off git."""
-    try:
-        sha = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=directory, capture_output=True,
-                             text=True, check=True).stdout.strip()
-        subject = subprocess.run(["git", "log", "-1", "--format=%s"], cwd=directory, capture_output=True,
-                                 text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=directory,
-                               capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return "%s (%s)%s" % (sha, subject, " + uncommitted changes" if dirty else "")
-
-
-def machine_description() -> str:
-    """CPU model, cores, memory, OS, Python and torch versions."""
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as stream:
-            for line in stream:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    memory = ""
-    try:
-        with open("/proc/meminfo") as stream:
-            kib = int(stream.readline().split()[1])
-            memory = ", %.0f GiB RAM" % (kib / 2 ** 20)
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        import torch
-
-        torch_version = "torch %s (%s)" % (torch.__version__, "CUDA" if torch.cuda.is_available() else "CPU")
-    except ImportError:  # pragma: no cover
-        torch_version = "torch missing"
-    return "%s, %d cores%s; %s; Python %s; %s" % (model, os.cpu_count() or 1, memory, platform.platform(),
-                                                 platform.python_version(), torch_version)
-
 
 def paper_comparison(summaries: Sequence[GroupSummary]) -> str:
     """Our rows next to the paper's, per model, in the tables' columns."""

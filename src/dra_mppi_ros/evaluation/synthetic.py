@@ -76,11 +76,12 @@ def write_run_bag(
     receive_offset: float = 0.0,
     write_detections: bool = False,
     status_fields: Optional[Callable[[int], dict]] = None,
+    scenario_text: Optional[str] = None,
 ) -> str:
     """Record ``run`` to ``path``. Every ``control_every``-th sample is a control step with a prediction (CV
     from the ground truth unless ``predictions`` are given) and a planner status (``compute_times[j]`` s, else
     10 ms). Topics not in ``topics`` are left out. Bag receive times are header stamps + ``receive_offset``
-    (as ``rosbag record`` stores wall-clock receive times)."""
+    (as ``rosbag record`` stores wall-clock receive times). ``scenario_text`` replaces the ``/scenario`` YAML."""
     topics = tuple(topics)
     radius = float(scenario.data["pedestrians"]["radius"])
     planner = str((scenario.data.get("run") or {}).get("planner", ""))
@@ -89,7 +90,8 @@ def write_run_bag(
     with RunRecorder(path, topics=topics) as rec:
         msgs = rec.msgs
         if "/scenario" in topics:
-            rec.write("/scenario", float(run.stamps[0]) + receive_offset, msgs.string(scenario.to_yaml()))
+            text = scenario.to_yaml() if scenario_text is None else scenario_text
+            rec.write("/scenario", float(run.stamps[0]) + receive_offset, msgs.string(text))
         control_index = 0
         for i, t in enumerate(run.stamps):
             t = float(t)
