@@ -122,3 +122,27 @@ def test_scenario_layer_for_the_predictor_follows_the_runner(ros_env):
     # the launch's overrides win
     config = core_config({"config": {"name": "constant_velocity"}}, PREDICTOR_SCHEMA.validate, "predictor.yaml", layer)
     assert config["name"] == "constant_velocity"
+
+
+def test_readme_lists_every_node_parameter_with_its_default(ros_env):
+    """The README's Nodes section documents each node's parameters with the schema's defaults."""
+    import json
+    import os
+    import re
+
+    from dra_mppi_ros.ros.planner_node import PLANNER_NODE_SCHEMA
+    from dra_mppi_ros.ros.predictor_node import PREDICTOR_NODE_SCHEMA
+    from dra_mppi_ros.ros.simulator_node import SIMULATOR_NODE_SCHEMA
+    from dra_mppi_ros.ros.tracker_node import TRACKER_NODE_SCHEMA
+
+    readme = open(os.path.join(os.path.dirname(__file__), "..", "README.md")).read()
+    nodes = readme[readme.index("\n## Nodes"):]
+    for node, schema in (("simulator_node", SIMULATOR_NODE_SCHEMA), ("tracker_node", TRACKER_NODE_SCHEMA),
+                         ("predictor_node", PREDICTOR_NODE_SCHEMA), ("planner_node", PLANNER_NODE_SCHEMA)):
+        section = re.split(r"\n### ", nodes[nodes.index("\n### %s" % node):])[1]
+        for key, kind, default, _ in schema.describe():
+            row = re.search(r"^\| `~%s` \| (\w+) \| `(.*?)` \|" % re.escape(key), section, re.M)
+            assert row, "README: %s does not list ~%s" % (node, key)
+            assert row.group(1) == kind, (node, key)
+            assert row.group(2) == (json.dumps(default) if not isinstance(default, str) else '"%s"' % default), \
+                (node, key, row.group(2), default)
