@@ -142,7 +142,9 @@ class MppiPlanner:
             raise ConfigError("%s: %s" % (os.fspath(path), exc)) from None
         if cls is MppiPlanner:
             return make_planner(data, **kwargs)
-        return cls(data, **kwargs)
+        planner = cls(data, **kwargs)
+        warm_up(planner)
+        return planner
 
     @property
     def estimator_name(self) -> str:
@@ -343,6 +345,26 @@ class MppiPlanner:
         )
 
 
+def warm_up(planner: MppiPlanner) -> None:
+    """One planning step on a synthetic scene (isotropic, anisotropic and multi-modal agents) so that lazy
+    allocations and first-call costs are paid now; then the planner is reset (state as constructed)."""
+    path = planner.path
+    steps = planner.horizon
+    t = planner.dt * np.arange(1, steps + 1)
+    means = np.zeros((2, 2, steps, 2))
+    means[:, :, :, 0] = np.array([3.0, 4.0])[:, None, None] - 0.5 * t
+    means[1, 1, :, 1] = 0.3 * t
+    covs = np.broadcast_to(np.diag([0.04, 0.04]), (2, 2, steps, 2, 2)).copy()
+    covs[1] = np.array([[0.09, 0.02], [0.02, 0.04]])
+    prediction = MixturePrediction([0, 1], [0.3, 0.3], means, covs, [[1.0, 0.0], [0.7, 0.3]], planner.dt)
+    try:
+        planner.set_reference_path([[0.0, 0.0], [10.0, 0.0], [20.0, 1.0]])
+        planner.plan([0.0, 0.0, 0.0, 1.0, 0.0], prediction, 0.0)
+    finally:
+        planner.path = path
+        planner.reset()
+
+
 class DraMppiPlanner(MppiPlanner):
     """DRA-MPPI: ``C_risk = sum_t omega_soft P_t + omega_hard 1[P_t > sigma]`` with P from a risk estimator.
 
@@ -437,9 +459,12 @@ PLANNERS = {"dra_mppi": DraMppiPlanner, "vanilla_mppi": VanillaMppiPlanner}
 
 def make_planner(config: Optional[Mapping[str, Any]] = None, estimator_factory: Optional[EstimatorFactory] = None,
                  ) -> MppiPlanner:
-    """The planner variant named by ``config['planner']`` (``dra_mppi`` or ``vanilla_mppi``)."""
+    """The planner variant named by ``config['planner']`` (``dra_mppi`` or ``vanilla_mppi``), warmed up
+    (:func:`warm_up`: first-call costs are paid here, not in the first control period)."""
     cfg = validate_planner_config(config)
-    return PLANNERS[cfg["planner"]](cfg, estimator_factory=estimator_factory)
+    planner = PLANNERS[cfg["planner"]](cfg, estimator_factory=estimator_factory)
+    warm_up(planner)
+    return planner
 
 
 def _build_estimator(factory: EstimatorFactory, method: str, device: torch.device, dtype: torch.dtype,
