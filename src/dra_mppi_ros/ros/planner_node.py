@@ -65,14 +65,18 @@ PLANNER_NODE_SCHEMA = Schema(
 class PlannerNode:
     """The control loop; see the module docstring for the behaviour."""
 
-    def __init__(self, params: Dict[str, Any], config: Dict[str, Any], x_range: Optional[Tuple[float, float]] = None):
+    def __init__(self, params: Dict[str, Any], config: Dict[str, Any], x_range: Optional[Tuple[float, float]] = None,
+                 planner: Optional[Any] = None, connect: bool = True):
+        """``planner``: an already built planner (default: ``make_planner(config)``); ``connect=False``
+        creates no publishers, subscribers or timers (the caller sets ``cmd_pub``, ``status_pub``,
+        ``plan_pub``, ``marker_pub`` and drives the callbacks)."""
         self.params = params
         self.config = config
-        if params["torch_threads"] > 0:
+        if planner is None and params["torch_threads"] > 0:
             import torch
 
             torch.set_num_threads(params["torch_threads"])
-        self.planner = make_planner(config)
+        self.planner = planner if planner is not None else make_planner(config)
         self.frame_id = params["frame_id"]
         self.timeout = params["stale_timeout"]
         self._x_range = x_range
@@ -83,7 +87,8 @@ class PlannerNode:
         self._braking_reason: Optional[str] = None  # set while the node itself holds the robot at zero
         self._reset_pending = False  # reset the planner (control thread only) before its next step
         self._warned_frames = set()
-
+        if not connect:
+            return
         self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
         self.status_pub = rospy.Publisher("/planner/status", PlannerStatus, queue_size=10)
         self.plan_pub = rospy.Publisher("/planner/plan", Path, queue_size=1)
