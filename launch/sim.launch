@@ -37,6 +37,10 @@
     <param name="config_file" value="$(arg simulator_config)"/>
     <param name="seed" value="$(arg seed)"/>
     <param name="planner" value="$(arg planner)"/>
+    <param name="estimator" value="$(arg estimator)"/>
+    <param name="planner_config" value="$(arg planner_config)"/>
+    <param name="tracker_config" value="$(arg tracker_config)"/>
+    <param name="predictor_config" value="$(arg predictor_config)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
     <param name="shutdown_on_finish" value="$(arg shutdown_on_finish)"/>
     <!-- start stepping once the tracker and the planner are connected (and the recorder, when recording) -->

@@ -146,3 +146,42 @@ def test_readme_lists_every_node_parameter_with_its_default(ros_env):
             assert row.group(1) == kind, (node, key)
             assert row.group(2) == (json.dumps(default) if not isinstance(default, str) else '"%s"' % default), \
                 (node, key, row.group(2), default)
+
+
+def test_simulated_world_steps_exactly_as_the_headless_runner(ros_env, tmp_path):
+    """Replaying the runner's commands through the simulator node's world reproduces its bag step for step."""
+    import torch
+
+    from dra_mppi_ros.ros.simulator_node import SimulatedWorld
+    from dra_mppi_ros.simulation.closed_loop import planner_config_for, run_episode, simulator_config_for
+
+    torch.set_num_threads(1)
+    scenario = Scenario.from_dict({"name": "parity", "timeout": 2.0, "seed": 5, "pedestrians": {"count": 3},
+                                   "planner_overrides": {"num_samples": 24, "horizon": 8, "top_samples": 5}})
+    bag = tmp_path / "headless.bag"
+    run_episode(scenario, bag_path=str(bag))
+    from rosbags.highlevel import AnyReader
+
+    odom, truth, commands = [], [], []
+    with AnyReader([bag]) as reader:
+        for conn, t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/odom":
+                odom.append([msg.pose.pose.position.x, msg.pose.pose.position.y, msg.twist.twist.linear.x])
+            elif conn.topic == "/pedestrians/ground_truth":
+                truth.append([[a.pose.position.x, a.pose.position.y] for a in msg.agents])
+            elif conn.topic == "/cmd_vel":
+                commands.append((t * 1e-9, msg.linear.x, msg.angular.z))
+    world = SimulatedWorld(scenario, simulator_config_for(scenario), planner_config_for(scenario), seed=5)
+    command = (0.0, 0.0)
+    assert len(odom) == 41 and len(commands) == 10
+    for k in range(len(odom)):
+        t = k * world.dt
+        observed, _ = world.observe(t)
+        np.testing.assert_allclose([world.state[0], world.state[1], world.state[3]], odom[k], atol=1e-9)
+        np.testing.assert_allclose([a.position for a in observed.agents], truth[k], atol=1e-9)
+        for stamp, v, w in commands:
+            if abs(stamp - t) < 1e-6:
+                command = (v, w)
+        world.advance(command)
+    assert odom[-1][0] > 0.5  # the robot did move
