@@ -57,3 +57,18 @@ def test_bad_arguments_raise():
         HaltonSplineNoise(0, 20, [1.0, 1.0])
     with pytest.raises(ValueError):
         HaltonSplineNoise(10, 20, [1.0, float("nan")])
+
+
+def test_fallback_halton_without_scipy_qmc_is_low_discrepancy(monkeypatch):
+    from scipy.stats import qmc
+
+    import dra_mppi_ros.sampling.halton_spline as module
+
+    monkeypatch.setattr(module, "qmc", None)
+    points = module.scrambled_halton(400, 22, seed=0)
+    assert points.shape == (400, 22) and points.min() >= 0.0 and points.max() < 1.0
+    np.testing.assert_array_equal(points, module.scrambled_halton(400, 22, seed=0))
+    random = np.random.default_rng(0).random((400, 22))
+    assert qmc.discrepancy(points) < 0.85 * qmc.discrepancy(random)
+    noise = HaltonSplineNoise(400, 20, [1.0, 1.0], seed=0).sample().numpy()
+    np.testing.assert_allclose(noise.std(axis=0), 1.0, rtol=0.15)

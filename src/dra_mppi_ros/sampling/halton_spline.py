@@ -21,9 +21,46 @@ from typing import Optional, Sequence
 import numpy as np
 import torch
 from scipy.interpolate import make_interp_spline
-from scipy.stats import norm, qmc
+from scipy.stats import norm
+
+try:  # scipy >= 1.7
+    from scipy.stats import qmc
+except ImportError:  # pragma: no cover - older scipy (ROS Noetic's pins allow 1.6)
+    qmc = None
 
 _EPS = 1e-6
+
+
+def _first_primes(count: int) -> np.ndarray:
+    primes = []
+    candidate = 2
+    while len(primes) < count:
+        if all(candidate % p for p in primes if p * p <= candidate):
+            primes.append(candidate)
+        candidate += 1
+    return np.array(primes)
+
+
+def scrambled_halton(num_points: int, dims: int, seed: int) -> np.ndarray:
+    """``[num_points, dims]`` points of a Halton sequence in ``[0, 1)`` with seeded digit scrambling.
+
+    ``scipy.stats.qmc.Halton(scramble=True, seed=seed)`` when available; otherwise the radical inverse in
+    the first ``dims`` prime bases with one random permutation of the digits per base (same construction).
+    """
+    if qmc is not None:
+        return qmc.Halton(d=dims, scramble=True, seed=seed).random(num_points)
+    rng = np.random.default_rng(seed)
+    out = np.zeros((num_points, dims))
+    index = np.arange(num_points)
+    for j, base in enumerate(_first_primes(dims)):
+        perm = rng.permutation(int(base))
+        value, scale, rest = np.zeros(num_points), 1.0 / base, index.copy()
+        for _ in range(int(np.ceil(np.log(max(num_points, 2)) / np.log(base))) + 8):
+            value += perm[rest % base] * scale
+            rest //= base
+            scale /= base
+        out[:, j] = value
+    return out
 
 
 def spline_interpolation_matrix(horizon: int, knot_every: int, degree: int) -> np.ndarray:
@@ -75,7 +112,7 @@ class HaltonSplineNoise:
         matrix = spline_interpolation_matrix(self.horizon, knot_every, degree)
         self.num_knots = matrix.shape[1]
         dims = self.num_knots * self.num_controls
-        uniform = qmc.Halton(d=dims, scramble=True, seed=self.seed).random(self.num_samples)
+        uniform = scrambled_halton(self.num_samples, dims, self.seed)
         self._uniform = torch.as_tensor(uniform, dtype=dtype, device=self.device)
         self._matrix_t = torch.as_tensor(matrix.T.copy(), dtype=dtype, device=self.device)  # [n_knots, T]
         self._std = torch.as_tensor(std_np, dtype=dtype, device=self.device)
