@@ -99,7 +99,7 @@ def test_sim_launch_reaches_the_goal_and_records_every_topic_at_its_rate(roscore
         times = np.array([t for t, _ in items])
         rates[topic] = (len(times) - 1) / (times[-1] - times[0])
         assert abs(rates[topic] / nominal - 1.0) <= 0.10, (topic, rates[topic], nominal)
-    print("rates (Hz):", {k: round(v, 2) for k, v in rates.items()})
+    print("rates (Hz):", {k: round(float(v), 2) for k, v in rates.items()})
 
     # the robot reached the goal without a collision (the simulator's rules, from the bag's own scenario)
     scenario = Scenario.from_yaml_text(messages["/scenario"][0][1].data)

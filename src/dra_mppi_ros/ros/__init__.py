@@ -9,3 +9,5 @@ The only part of the package that imports rospy or generated message classes:
 - :mod:`.simulator_node`, :mod:`.tracker_node`, :mod:`.predictor_node`, :mod:`.planner_node`: the nodes;
 - :mod:`.demo`: ``make demo`` (roscore + ``roslaunch sim.launch`` + recorded bag + scoring).
 """
+
+from __future__ import annotations
