@@ -5,6 +5,7 @@
 # below sigma; tracking is soft enough to leave the centreline by ~2 m to pass a pedestrian.
 planner: dra_mppi          # dra_mppi | vanilla_mppi (the paper's baseline: mean predictions, distance cost)
 estimator: null            # one of dra_mppi_ros.risk.METHODS; null: the risk package's DEFAULT_METHOD
+plan_estimator: exact      # CP of the applied plan (diagnostics, best-sample fallback); null: same as estimator
 device: auto               # auto (cuda when present) | cpu | cuda | cuda:N
 dtype: float32
 threads: null              # torch.set_num_threads at construction; null leaves torch's setting

@@ -109,6 +109,8 @@ def test_unknown_and_bad_keys_raise_config_error():
         make_planner({"planner": "frenet"})
     with pytest.raises(ConfigError, match="estimator"):
         make_planner({"estimator": "no_such_method"})
+    with pytest.raises(ConfigError, match="plan_estimator"):
+        make_planner({"plan_estimator": "no_such_method"})
     with pytest.raises(ConfigError, match="eta_min"):
         make_planner({"mppi": {"eta_min": 20.0, "eta_max": 10.0}})
 

@@ -1,9 +1,9 @@
 """Planner step timing: ``scripts/benchmark_planner`` prints one JSON object per configuration and line.
 
 Fields: ``planner, estimator, agents, modes, K, T, n_mc, device, threads, median_ms, p90_ms`` (plus
-``mean_ms``). Each configuration times the full :meth:`MppiPlanner.plan` step (prediction handling,
-sampling, rollout, costs, risk, weights, plan evaluation) in closed loop over a random crowd scene in
-a 6 m corridor, after ``--warmup`` untimed steps. Scenes: 4, 8, 12 pedestrians unimodal and 8
+``plan_estimator`` and ``mean_ms``). Each configuration times the full :meth:`MppiPlanner.plan` step
+(prediction handling, sampling, rollout, costs, risk, weights, plan evaluation) over a random crowd
+scene in a 6 m corridor, after ``--warmup`` untimed steps. Scenes: 4, 8, 12 pedestrians unimodal and 8
 pedestrians x 4 modes (the paper's Markov-chain mixture: horizontal, or turning diagonal after 5, 10, 15
 steps), constant-velocity means with Sigma_t = (0.05^2 + t (0.3 dt)^2) I.
 """
@@ -70,6 +70,7 @@ def time_planner(config: Dict, agents: int, modes: int, repeats: int, warmup: in
     return {
         "planner": planner.name,
         "estimator": planner.estimator_name or None,
+        "plan_estimator": getattr(planner, "plan_method", None),
         "agents": agents,
         "modes": modes,
         "K": planner.num_samples,

@@ -131,6 +131,8 @@ PLANNER_SCHEMA = Schema(
         "planner": Field("str", "dra_mppi", "planner variant", choices=("dra_mppi", "vanilla_mppi")),
         "estimator": Field("str", None, "risk estimator (dra_mppi.risk.METHODS; null: the risk package default)",
                            nullable=True),
+        "plan_estimator": Field("str", "exact", "risk estimator for the applied plan's CP (diagnostics, fallback); "
+                                "null: the same as estimator", nullable=True),
         "device": Field("str", "auto", "torch device: auto (cuda when present), cpu, cuda, cuda:N"),
         "dtype": Field("str", "float32", "torch dtype", choices=("float32", "float64")),
         "threads": Field("int", None, "torch.set_num_threads at construction (null: leave as is)", nullable=True,

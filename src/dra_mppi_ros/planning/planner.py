@@ -369,7 +369,9 @@ class DraMppiPlanner(MppiPlanner):
     """DRA-MPPI: ``C_risk = sum_t omega_soft P_t + omega_hard 1[P_t > sigma]`` with P from a risk estimator.
 
     ``estimator_factory`` defaults to :func:`dra_mppi_ros.risk.make_estimator`; two estimators are built at
-    construction (one for the K rollouts, one for the applied plan) so that each keeps its buffers.
+    construction, ``estimator`` for the K rollouts and ``plan_estimator`` (default ``exact``) for the
+    applied plan's CP (diagnostics and the best-sample fallback), so that each keeps its buffers. An
+    injected factory builds both with the ``estimator`` name.
     """
 
     name = "dra_mppi"
@@ -378,22 +380,26 @@ class DraMppiPlanner(MppiPlanner):
                  estimator_factory: Optional[EstimatorFactory] = None) -> None:
         super().__init__(config)
         method = self.config["estimator"]
+        plan_method = self.config["plan_estimator"]
         if estimator_factory is None:
             from dra_mppi_ros import risk
 
             estimator_factory = risk.make_estimator
-            if method is None:
-                method = risk.DEFAULT_METHOD
-            if method not in risk.METHODS:
-                raise ConfigError(
-                    "estimator: %r is not one of %s" % (method, ", ".join(repr(m) for m in risk.METHODS))
-                )
-        elif method is None:
-            method = "custom"
+            method = risk.DEFAULT_METHOD if method is None else method
+            plan_method = method if plan_method is None else plan_method
+            for key, name in (("estimator", method), ("plan_estimator", plan_method)):
+                if name not in risk.METHODS:
+                    raise ConfigError(
+                        "%s: %r is not one of %s" % (key, name, ", ".join(repr(m) for m in risk.METHODS))
+                    )
+        else:
+            method = "custom" if method is None else method
+            plan_method = method
         self.method = method
+        self.plan_method = plan_method
         options = dict(n_mc=self.config["n_mc"], seed=self.config["seed"])
         self.estimator = _build_estimator(estimator_factory, method, self.device, self.dtype, options)
-        self.plan_estimator = _build_estimator(estimator_factory, method, self.device, self.dtype, options)
+        self.plan_estimator = _build_estimator(estimator_factory, plan_method, self.device, self.dtype, options)
 
     @property
     def estimator_name(self) -> str:
