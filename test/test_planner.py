@@ -266,6 +266,10 @@ def test_goal_reached_stale_prediction_and_bad_state():
         planner.plan([0.0, np.nan, 0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="5 values"):
         planner.plan([0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="now"):
+        planner.plan([0.0, 0.0, 0.0, 0.0, 0.0], None, float("nan"))
+    with pytest.raises(TypeError, match="MixturePrediction"):
+        planner.plan([0.0, 0.0, 0.0, 0.0, 0.0], {"means": []}, 0.0)
     no_path = make_planner({"device": "cpu"}).plan([0.0, 0.0, 0.0, 1.0, 0.0])
     assert no_path.status == STATUS_BRAKING and "reference" in no_path.diagnostics.reason
 

@@ -205,6 +205,16 @@ class MppiPlanner:
         """Plan from ``state`` [5] = [x, y, psi, v, omega] given the agents' ``prediction`` at time ``now`` [s]."""
         start = time.perf_counter()
         state = _check_state(state)
+        now = float(now)
+        if not np.isfinite(now):
+            raise ValueError("plan: now must be a finite time [s], got %r" % (now,))
+        if prediction is not None and not isinstance(prediction, MixturePrediction):
+            raise TypeError("plan: prediction must be a MixturePrediction or None, got %s" % type(prediction).__name__)
+        result = self._plan(state, prediction, now, start)
+        result.diagnostics.stamp = now
+        return result
+
+    def _plan(self, state: np.ndarray, prediction: Optional[MixturePrediction], now: float, start: float):
         if self.path is None:
             return self._stopped(state, STATUS_BRAKING, "no reference path", start, brake=True)
         remaining = self.path.remaining(state[:2])
@@ -212,19 +222,15 @@ class MppiPlanner:
             return self._stopped(state, STATUS_GOAL_REACHED, "goal reached (%.2f m left)" % remaining, start,
                                  brake=False)
         max_age = self.config["agents"]["max_prediction_age"]
-        if prediction is not None and max_age is not None and float(now) - float(prediction.stamp) > max_age:
-            agents = empty_agents(self.horizon, self.device, self.dtype, age=float(now) - float(prediction.stamp))
+        if prediction is not None and max_age is not None and now - float(prediction.stamp) > max_age:
+            agents = empty_agents(self.horizon, self.device, self.dtype, age=now - float(prediction.stamp))
             return self._stopped(state, STATUS_BRAKING, "predictions stale (%.2f s old)" % agents.age, start,
                                  brake=True, agents=agents)
-        if prediction is not None and not isinstance(prediction, MixturePrediction):
-            raise TypeError("plan: prediction must be a MixturePrediction or None, got %s" % type(prediction).__name__)
         agents = prepare_agents(
-            prediction, float(now), self.dt, self.horizon, state[:2], self.robot_radius, self._reach,
+            prediction, now, self.dt, self.horizon, state[:2], self.robot_radius, self._reach,
             self.config["agents"]["covariance_floor"], self.device, self.dtype,
         )
-        result = self._mppi_step(state, agents, start)
-        result.diagnostics.stamp = float(now)
-        return result
+        return self._mppi_step(state, agents, start)
 
     def _sample_controls(self, state: np.ndarray) -> torch.Tensor:
         """Sampled control sequences V [K, T, 2]: noise around the warm start, then brake, then warm start."""
