@@ -8,7 +8,7 @@ estimator: null            # one of dra_mppi_ros.risk.METHODS; null: the risk pa
 plan_estimator: exact      # CP of the applied plan (diagnostics, best-sample fallback); null: same as estimator
 device: auto               # auto (cuda when present) | cpu | cuda | cuda:N
 dtype: float32
-threads: null              # torch.set_num_threads at construction; null leaves torch's setting
+threads: 1                 # torch.set_num_threads at construction (small tensors: 1 is as fast); null: leave it
 seed: 0                    # Halton set and Monte Carlo points
 num_samples: 400           # K, including the braking sample and the warm start
 horizon: 20                # T

@@ -88,7 +88,8 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=30, help="timed steps per configuration (default 30)")
     parser.add_argument("--warmup", type=int, default=5, help="untimed steps first (default 5)")
-    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch threads, the planner's 'threads' setting (default: the planner config's, 1)")
     parser.add_argument("--device", default="auto", help="auto, cpu, cuda (default auto)")
     parser.add_argument("--estimators", nargs="*", default=None,
                         help="risk methods to time (default: all of dra_mppi_ros.risk.METHODS)")
@@ -103,8 +104,6 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parse_args(argv)
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
     from dra_mppi_ros import risk
 
     methods = list(risk.METHODS) if args.estimators is None else list(args.estimators)
@@ -117,6 +116,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         "reference": {"path": [[-10.0, 0.0], [100.0, 0.0]]},
         "boundary": {"y_min": -3.0, "y_max": 3.0},
     }
+    if args.threads is not None:
+        base["threads"] = args.threads
     variants = [merge_config(base, {"planner": "dra_mppi", "estimator": m}) for m in methods]
     if not args.no_vanilla:
         variants.append(merge_config(base, {"planner": "vanilla_mppi"}))

@@ -135,8 +135,8 @@ PLANNER_SCHEMA = Schema(
                                 "null: the same as estimator", nullable=True),
         "device": Field("str", "auto", "torch device: auto (cuda when present), cpu, cuda, cuda:N"),
         "dtype": Field("str", "float32", "torch dtype", choices=("float32", "float64")),
-        "threads": Field("int", None, "torch.set_num_threads at construction (null: leave as is)", nullable=True,
-                         minimum=1),
+        "threads": Field("int", 1, "torch.set_num_threads at construction (null: leave as is); the step's "
+                         "tensors are small, so 1 is as fast and avoids oversubscription", nullable=True, minimum=1),
         "seed": Field("int", 0, "seed of the Halton set and of the Monte Carlo estimator", minimum=0),
         "num_samples": Field("int", 400, "K rollouts per step, brake and warm-start samples included (paper: 400)",
                              minimum=3),
