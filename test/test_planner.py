@@ -170,12 +170,17 @@ def test_vanilla_avoids_static_pedestrian_by_distance():
 
 # ---------------------------------------------------------------------------------------------- MPPI mechanics
 def test_eta_stays_in_range_after_a_few_iterations():
-    for updates in (5, 1):
-        planner = corridor_planner(mppi={"beta_updates_per_step": updates})
-        log = closed_loop(planner, 30 if updates == 1 else 15, pedestrians=[[8.0, 1.0]])
-        etas = [r.diagnostics.eta for r in log["results"]]
-        tail = etas[-5:] if updates == 5 else etas[-3:]
-        assert all(5.0 * 0.8 <= eta <= 10.0 * 1.25 for eta in tail), etas
+    # Default: up to 5 temperature updates per step -> in the band at every step after the first few.
+    log = closed_loop(corridor_planner(), 15, pedestrians=[[8.0, 1.0]])
+    etas = np.array([r.diagnostics.eta for r in log["results"]])
+    assert np.all((etas[3:] >= 5.0) & (etas[3:] <= 10.0)), etas
+    # The paper's single update per step lags the changing costs but keeps eta near the band.
+    log = closed_loop(corridor_planner(mppi={"beta_updates_per_step": 1}), 30, pedestrians=[[8.0, 1.0]])
+    etas = np.array([r.diagnostics.eta for r in log["results"]])[5:]
+    assert np.mean((etas >= 5.0 * 0.8) & (etas <= 10.0 * 1.25)) >= 0.75, etas
+    # Far from the band at the start (beta much too large): pulled in within a few steps.
+    log = closed_loop(corridor_planner(mppi={"beta_init": 200.0}), 12)
+    assert 5.0 <= log["results"][-1].diagnostics.eta <= 10.0
 
 
 def test_warm_start_is_the_shifted_plan():
