@@ -28,9 +28,11 @@ import torch
 
 from dra_mppi_ros.risk.estimator import RiskEstimator
 from dra_mppi_ros.risk.exact import ExactEstimator
+from dra_mppi_ros.risk.grid import GridEstimator
 from dra_mppi_ros.risk.inputs import ArrayLike, RiskInputError, resolve_device
+from dra_mppi_ros.risk.monte_carlo import MonteCarloEstimator
 
-_CLASSES = {cls.name: cls for cls in (ExactEstimator,)}
+_CLASSES = {cls.name: cls for cls in (ExactEstimator, MonteCarloEstimator, GridEstimator)}
 
 #: Names of the available methods, for ``method=`` and configuration choices.
 METHODS: Tuple[str, ...] = tuple(_CLASSES)

@@ -62,9 +62,15 @@ def crowd_scene(rng: np.random.Generator, agents: int = 8, modes: int = 1, aniso
                 rollouts: int = 400, horizon: int = 20, dt: float = 0.2, radius: float = 0.6,
                 noise: float = 0.3) -> CrowdScene:
     """A random scene (see module docstring). ``noise`` is q in s_t = √(s₀² + (q dt)² t), s₀ ~ U(0.02,
-    0.1) m per agent; pedestrians start in x ∈ [−1, 7], y ∈ [−3, 3] m at 0.4–1.6 m/s."""
+    0.1) m per agent; pedestrians start in x ∈ [−2, 10], y ∈ [−4, 4] m, at least 1.5 m from the
+    robot, walking at 0.4–1.6 m/s in random directions."""
     positions = robot_fan(rng, rollouts, horizon, dt, speed=rng.uniform(0.3, 1.5))
-    start = np.stack([rng.uniform(-1.0, 7.0, agents), rng.uniform(-3.0, 3.0, agents)], axis=-1)
+    start = np.zeros((agents, 2))
+    for o in range(agents):  # uniform in the area, at least 1.5 m from the robot
+        while True:
+            start[o] = rng.uniform([-2.0, -4.0], [10.0, 4.0])
+            if np.hypot(*start[o]) >= 1.5:
+                break
     heading = rng.uniform(-math.pi, math.pi, agents)
     speed = rng.uniform(0.4, 1.6, agents)
     turns = np.array([0.0, math.radians(30.0), -math.radians(30.0), 0.0])[:modes]
