@@ -24,9 +24,11 @@ catkin_install_python(
   PROGRAMS
   scripts/benchmark_perception
   scripts/benchmark_planner
+  scripts/benchmark_risk
   scripts/benchmark_simulation
   scripts/benchmark_scoring
   scripts/check_setup
+  scripts/risk_accuracy
   scripts/run_experiments
   scripts/run_paper_experiments
   scripts/demo
