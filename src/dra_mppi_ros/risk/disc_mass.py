@@ -165,28 +165,29 @@ def anisotropic_mass(minor_offset: torch.Tensor, major_offset: torch.Tensor, min
     """Disc mass of N(m, diag(σ₁², σ₂²)) in the disc of ``radius`` centred at 0, all tensors [E].
 
     ``minor_offset`` m₁ and ``major_offset`` m₂ are the mean's coordinates on the minor / major axis
-    relative to the disc centre. Elementwise, no broadcasting over nodes beyond [E, nodes].
+    relative to the disc centre. Works on [E, nodes] temporaries (in place where possible).
+
+    P = Δθ/2 · r / (2 σ₁ √(2π)) · Σ_j w_j e^{−z_j²/2} cos θ_j (erf(c cos θ_j − m₂') + erf(c cos θ_j + m₂'))
+    with u_j = r sin θ_j, z_j = (u_j − m₁)/σ₁, c = r/(√2 σ₂), m₂' = m₂/(√2 σ₂).
     """
     x, w = _legendre(nodes, minor_offset.dtype, minor_offset.device)
     half_window = WINDOW_SIGMAS * minor_std
-    lo = torch.maximum(minor_offset - half_window, -radius)
-    hi = torch.minimum(minor_offset + half_window, radius)
-    empty = hi <= lo
     inv_r = 1.0 / radius
-    theta_lo = torch.asin((lo * inv_r).clamp(-1.0, 1.0))
-    theta_hi = torch.asin((hi * inv_r).clamp(-1.0, 1.0))
-    mid = (0.5 * (theta_lo + theta_hi))[:, None]
-    half = (0.5 * (theta_hi - theta_lo)).clamp_min(0.0)
-    theta = mid + half[:, None] * x[None, :]
-    r = radius[:, None]
-    u = r * torch.sin(theta)
-    h = r * torch.cos(theta)
-    inv1 = (1.0 / minor_std)[:, None]
-    inv2 = (1.0 / (major_std * _SQRT2))[:, None]
-    z = (u - minor_offset[:, None]) * inv1
-    gauss = torch.exp(-0.5 * z * z) * (inv1 * _INV_SQRT_2PI)
-    m2 = major_offset[:, None] * inv2
-    hs = h * inv2
-    chord = 0.5 * (torch.erf(hs - m2) + torch.erf(hs + m2))
-    mass = half * ((gauss * h * chord) @ w)
-    return torch.where(empty, torch.zeros_like(mass), mass)
+    lo = (minor_offset - half_window).mul_(inv_r).clamp_(-1.0, 1.0)
+    hi = (minor_offset + half_window).mul_(inv_r).clamp_(-1.0, 1.0)
+    theta_lo = torch.asin_(lo)
+    theta_hi = torch.asin_(hi)
+    half = (theta_hi - theta_lo).mul_(0.5).clamp_min_(0.0)
+    mid = theta_lo.add_(theta_hi).mul_(0.5)
+    theta = (half[:, None] * x[None, :]).add_(mid[:, None])  # [E, n]
+    cos = torch.cos(theta)
+    z = torch.sin_(theta)
+    inv1 = 1.0 / minor_std
+    z.mul_((radius * inv1)[:, None]).sub_((minor_offset * inv1)[:, None])
+    gauss = z.mul_(z).mul_(-0.5).exp_()
+    inv2 = 1.0 / (major_std * _SQRT2)
+    chord = cos * (radius * inv2)[:, None]
+    m2 = (major_offset * inv2)[:, None]
+    erf_sum = torch.erf(chord - m2).add_(torch.erf(chord.add_(m2)))
+    integral = torch.mv(gauss.mul_(cos).mul_(erf_sum), w)
+    return integral.mul_(half * radius * inv1 * (0.5 * _INV_SQRT_2PI))

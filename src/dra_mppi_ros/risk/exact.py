@@ -33,7 +33,7 @@ class ExactEstimator(RiskEstimator):
     name = "exact"
 
     def __init__(self, device: Optional[Union[str, torch.device]] = None,
-                 dtype: torch.dtype = torch.float32, chunk: int = 16384) -> None:
+                 dtype: torch.dtype = torch.float32, chunk: int = 2048) -> None:
         super().__init__(device, dtype)
         if chunk < 1:
             raise ValueError("chunk must be positive")
