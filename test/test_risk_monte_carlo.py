@@ -48,12 +48,14 @@ def paper_formula(estimator, positions, means, covs, weights, radius):
     return (1 - out).clamp(0, 1)
 
 
-@pytest.mark.parametrize("bands,cells", [(128, 256), (7, 3)])
-def test_matches_the_dense_paper_formula(bands, cells):
+@pytest.mark.parametrize("bands,cells,dense", [(128, 256, "never"), (7, 3, "never"), (96, 1024, "always"),
+                                               (96, 1024, "auto")])
+def test_matches_the_dense_paper_formula(bands, cells, dense):
     rng = np.random.default_rng(5)
     scene = crowd_scene(rng, agents=5, modes=2, anisotropic=True, rollouts=40, horizon=6)
     radius = np.array([0.6, 0.6, 0.5, 0.6, 0.5])
-    est = make_estimator("monte_carlo", n_mc=3000, seed=1, bands=bands, cells=cells, dtype=torch.float64)
+    est = make_estimator("monte_carlo", n_mc=3000, seed=1, bands=bands, cells=cells, dense=dense,
+                         dtype=torch.float64)
     got = est(scene.positions, scene.means, scene.covariances, scene.weights, radius)
     expected = paper_formula(est, scene.positions, scene.means, scene.covariances, scene.weights, radius)
     assert expected.max() > 0.1

@@ -62,19 +62,26 @@ class MonteCarloEstimator(RiskEstimator):
     """The paper's MC estimator (see module docstring).
 
     ``n_mc`` points per step (drawn once, from ``seed``); ``bands`` B and ``cells`` C per band of
-    the sorting structure, ``window`` points tested per gathered run (speed only: the result does
-    not depend on them); ``step_chunk`` steps share one density matmul.
+    the sorting structure, ``window`` points tested per gathered run, ``dense`` whether a step
+    tests every point against every disc instead (``auto``: where a cost model says it is cheaper,
+    i.e. small rectangles; ``always``; ``never``) — all for speed only, the result does not depend
+    on them (beyond float rounding of the distance test); ``step_chunk`` steps share one density
+    matmul.
     """
 
     name = "monte_carlo"
 
     def __init__(self, device: Optional[Union[str, torch.device]] = None,
                  dtype: torch.dtype = torch.float32, n_mc: int = 20000, seed: int = 0,
-                 bands: int = 128, cells: int = 256, step_chunk: int = 4, window: int = 8) -> None:
+                 bands: int = 96, cells: int = 1024, step_chunk: int = 4, window: int = 4,
+                 dense: str = "auto") -> None:
         super().__init__(device, dtype)
         if n_mc < 1 or bands < 1 or cells < 1 or step_chunk < 1 or window < 1:
             raise ValueError("n_mc, bands, cells, step_chunk and window must be positive")
+        if dense not in ("auto", "always", "never"):
+            raise ValueError("dense must be 'auto', 'always' or 'never', got %r" % (dense,))
         self.window = int(window)
+        self.dense = dense
         self.n_mc, self.seed, self.bands, self.cells = int(n_mc), int(seed), int(bands), int(cells)
         self.step_chunk = int(step_chunk)
         generator = torch.Generator().manual_seed(self.seed)
@@ -180,9 +187,12 @@ class MonteCarloEstimator(RiskEstimator):
         first = torch.floor(cy - half_y).clamp_(0, bands - 1)
         last = torch.floor(cy + half_y).clamp_(0, bands - 1)
         spans = ((last - first).amax(dim=0) + 1).tolist()
-        order = sorted(range(steps), key=lambda t: -spans[t])
         total = torch.zeros(k, steps, dtype=torch.float64, device=device)
         count = torch.zeros(k, steps, dtype=torch.float64, device=device)
+        dense = self._dense_steps(spans, (radius / size[:, 0]).tolist(), k, n)
+        for t in dense:
+            total[:, t], count[:, t] = self._dense_sums(q[:, t], points[t], joint[t], radius)
+        order = sorted((t for t in range(steps) if t not in dense), key=lambda t: -spans[t])
         window = self.window
         # Sliding windows over the flat sorted arrays: row i holds elements i .. i + window − 1.
         pad = torch.zeros(window, dtype=dtype, device=device)
@@ -229,6 +239,41 @@ class MonteCarloEstimator(RiskEstimator):
             count.index_copy_(1, sel, g_count)
         estimate = total.mul_(math.pi * radius * radius).div_(count.clamp_min(1.0))
         return estimate.to(dtype)  # zero where the disc holds no point (total = 0 there)
+
+    #: Cost model (ns) of :meth:`_dense_steps`: per (rollout, band) entry, per tested point, per
+    #: (rollout, point) pair of the dense test.
+    ENTRY_NS, POINT_NS, PAIR_NS = 70.0, 45.0, 0.7
+
+    def _dense_steps(self, spans, half_widths, k: int, n: int) -> set:
+        """Steps whose dense K × N test is predicted cheaper than the band structure."""
+        if self.dense != "auto":
+            return set(range(len(spans))) if self.dense == "always" else set()
+        chosen = set()
+        for t, (span, a) in enumerate(zip(spans, half_widths)):
+            ambiguous = 4.0 * a * n / self.bands + 2.0 * span * n / (self.bands * self.cells)
+            band_cost = k * (span * self.ENTRY_NS + ambiguous * self.POINT_NS)
+            if k * n * self.PAIR_NS < band_cost:
+                chosen.add(t)
+        return chosen
+
+    @staticmethod
+    def _dense_sums(q: torch.Tensor, points: torch.Tensor, joint: torch.Tensor, radius: float,
+                    rows: int = 32) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Σ P_joint and the count over each disc by testing every point: ``q`` [K, 2], ``points``
+        [N, 2], ``joint`` [N] → two [K] (float64). ‖x − q‖² ≤ r² is evaluated as
+        −2 q·x + ‖x‖² ≤ r² − ‖q‖² (one matmul per block of ``rows`` rollouts)."""
+        dtype = q.dtype
+        features = torch.cat((points.t(), (points * points).sum(-1)[None, :]), dim=0)  # [3, N]
+        queries = torch.cat((-2.0 * q, torch.ones_like(q[:, :1])), dim=1)  # [K, 3]
+        limit = (radius * radius - (q * q).sum(-1))[:, None]
+        values = torch.stack((joint.to(dtype), torch.ones_like(joint, dtype=dtype)), dim=1)  # [N, 2]
+        out = torch.empty(q.shape[0], 2, dtype=dtype, device=q.device)
+        for start in range(0, q.shape[0], rows):
+            block = torch.mm(queries[start:start + rows], features)
+            mask = torch.le(block, limit[start:start + rows], out=block)
+            torch.mm(mask, values, out=out[start:start + rows])
+        out = out.to(torch.float64)
+        return out[:, 0], out[:, 1]
 
     def _group_sums(self, cx: torch.Tensor, cy: torch.Tensor, half_x: torch.Tensor,
                     half_y: torch.Tensor, first: torch.Tensor, last: torch.Tensor, width: int,
