@@ -95,8 +95,10 @@ def isotropic_mass_series(mu: torch.Tensor, coefficients: torch.Tensor) -> torch
     """
     degree = coefficients.shape[0] - 1
     mu = mu.clamp_max(SERIES_MAX_MU)
-    acc = coefficients[degree].expand_as(mu).contiguous()
-    for n in range(degree, 0, -1):
+    if degree == 0:
+        return torch.exp(-mu).mul_(coefficients[0])
+    acc = torch.addcmul(coefficients[degree - 1], coefficients[degree], mu, value=1.0 / degree)
+    for n in range(degree - 1, 0, -1):
         torch.addcmul(coefficients[n - 1], acc, mu, value=1.0 / n, out=acc)
     return acc.mul_(torch.exp(mu.neg_()))
 

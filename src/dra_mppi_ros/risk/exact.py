@@ -25,6 +25,9 @@ from dra_mppi_ros.risk.inputs import MIN_STD, MixtureInputs
 
 #: Relative tolerance under which a covariance counts as isotropic.
 ISOTROPY_TOLERANCE = 1e-6
+#: A (step, mode) pair is skipped when its mean is farther than r + REACH_SIGMAS σ_major from every
+#: rollout of its step (its mass in any disc is then below 1e-10).
+REACH_SIGMAS = 7.0
 
 
 class ExactEstimator(RiskEstimator):
@@ -60,16 +63,32 @@ class ExactEstimator(RiskEstimator):
         result = torch.zeros(steps * n_o, k, dtype=q.dtype, device=q.device)
         q_tk = q.permute(2, 1, 0)  # [2, T, K]
 
-        if bool(isotropic.any()):
-            dx = q_tk[0, :, None, :] - mean_tq[:, :, 0, None]
-            dy = q_tk[1, :, None, :] - mean_tq[:, :, 1, None]
-            d2 = torch.addcmul(dx.mul_(dx), dy, dy).reshape(steps * n_q, k)
-            variance = (0.5 * trace).clamp_min(MIN_STD**2)
-            y = radius * radius / (2.0 * variance)
-            self._isotropic(result, d2, variance, y, radius, weight, target, isotropic)
-        if not bool(isotropic.all()):
-            self._anisotropic(result, q_tk, mean_tq.reshape(-1, 2), cov_tq, step_index, radius, weight,
-                              target, ~isotropic)
+        # Pairs that no rollout of their step can reach (the mean farther than r + 7 σ_major from the
+        # rollouts' bounding box: mass below 1e-10) are skipped.
+        low, high = q.amin(dim=0), q.amax(dim=0)  # [T, 2]
+        flat_mean = mean_tq.reshape(-1, 2)
+        gap = (torch.maximum(low[step_index] - flat_mean, flat_mean - high[step_index])
+               .clamp_min(0.0).pow(2).sum(-1))
+        half_trace = 0.5 * trace
+        major_var = half_trace + torch.sqrt((0.5 * (a - c)) ** 2 + b * b)
+        reach = radius + REACH_SIGMAS * major_var.clamp_min(MIN_STD**2).sqrt()
+        near = gap < reach * reach
+        iso_idx = torch.nonzero(near & isotropic).reshape(-1)
+        if iso_idx.numel():
+            step = step_index[iso_idx]
+            dx = q_tk[0].index_select(0, step).sub_(flat_mean[iso_idx, 0, None])
+            dy = q_tk[1].index_select(0, step).sub_(flat_mean[iso_idx, 1, None])
+            d2 = torch.addcmul(dx.mul_(dx), dy, dy)  # [G_iso, K]
+            keep = d2.amin(dim=1) < reach[iso_idx] ** 2
+            if not bool(keep.all()):
+                d2, iso_idx = d2[keep], iso_idx[keep]
+            variance = half_trace[iso_idx].clamp_min(MIN_STD**2)
+            r_iso = radius[iso_idx]
+            y = r_iso * r_iso / (2.0 * variance)
+            self._isotropic(result, d2, variance, y, r_iso, weight[iso_idx], target[iso_idx])
+        aniso = near & ~isotropic
+        if bool(aniso.any()):
+            self._anisotropic(result, q_tk, flat_mean, cov_tq, step_index, radius, weight, target, aniso)
         return result.reshape(steps, n_o, k)
 
     def joint_probability(self, inputs: MixtureInputs) -> torch.Tensor:
@@ -79,9 +98,10 @@ class ExactEstimator(RiskEstimator):
 
     @staticmethod
     def _isotropic(result: torch.Tensor, d2: torch.Tensor, variance: torch.Tensor, y: torch.Tensor,
-                   radius: torch.Tensor, weight: torch.Tensor, target: torch.Tensor,
-                   isotropic: torch.Tensor) -> None:
-        remaining = isotropic.clone()
+                   radius: torch.Tensor, weight: torch.Tensor, target: torch.Tensor) -> None:
+        """Add the isotropic pairs' weighted masses to ``result`` [T * N_o, K]; ``d2`` [G, K] squared
+        distances, the other arguments [G] per pair."""
+        remaining = torch.ones_like(y, dtype=torch.bool)
         for degree, max_y in disc_mass.SERIES_BUCKETS:
             band = remaining & (y <= min(max_y, disc_mass.SERIES_MAX_Y))
             remaining &= ~band
@@ -89,7 +109,7 @@ class ExactEstimator(RiskEstimator):
             if idx.numel() == 0:
                 continue
             coefficients = disc_mass.series_coefficients(y[idx], degree)
-            mu = d2.index_select(0, idx).mul_((0.5 / variance[idx])[:, None])
+            mu = d2.index_select(0, idx).mul_((0.5 / variance[idx])[:, None]).clamp_max_(disc_mass.SERIES_MAX_MU)
             mass = disc_mass.isotropic_mass_series(mu, coefficients)
             result.index_add_(0, target[idx], mass.mul_(weight[idx, None]))
         for min_y, nodes in disc_mass.HERMITE_NODES:

@@ -73,6 +73,8 @@ def _as_tensor(value: Any, name: str, device: torch.device) -> torch.Tensor:
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise RiskInputError("%s: cannot be read as a float array (%s)" % (name, error)) from None
+    if not array.flags.writeable:
+        array = array.copy()
     return torch.from_numpy(array).to(device)
 
 
