@@ -53,6 +53,8 @@ from dra_mppi_ros.risk.inputs import MIN_STD, MixtureInputs
 
 #: Exponents of the Gaussian densities are clamped here (float32 exp is slow below −88).
 MIN_EXPONENT = -80.0
+#: Runs of ambiguous points tested per block (keeps the temporaries in cache).
+RUN_CHUNK = 32768
 #: Modes whose mean is farther than this many major-axis standard deviations from the sampling
 #: rectangle are skipped at that step (their density there is below e^{−72}).
 SKIP_SIGMAS = 12.0
@@ -157,12 +159,15 @@ class MonteCarloEstimator(RiskEstimator):
         x, y = points[..., 0], points[..., 1]
         features = torch.stack((x * x, x * y, y * y, x, y, torch.ones_like(x)), dim=1)  # [T, 6, N]
         joint = torch.empty(steps, n, dtype=torch.float64, device=points.device)
-        for t0 in range(0, steps, self.step_chunk):
-            t1 = min(steps, t0 + self.step_chunk)
-            exponent = torch.bmm(coefficients[t0:t1], features[t0:t1])  # [t, Q, N]
-            density = torch.exp(exponent.clamp_min_(MIN_EXPONENT))
-            per_agent = torch.matmul(assign, density)  # [t, N_o, N]
-            joint[t0:t1] = 1.0 - (1.0 - per_agent).prod(dim=1)
+        chunk = self.step_chunk
+        exponent = torch.empty(min(chunk, steps), idx.numel(), n, dtype=points.dtype, device=points.device)
+        per_agent = torch.empty(min(chunk, steps), n_agents, n, dtype=points.dtype, device=points.device)
+        for t0 in range(0, steps, chunk):
+            t1 = min(steps, t0 + chunk)
+            e, p = exponent[: t1 - t0], per_agent[: t1 - t0]
+            torch.bmm(coefficients[t0:t1], features[t0:t1], out=e)  # [t, Q, N]
+            torch.matmul(assign, e.clamp_min_(MIN_EXPONENT).exp_(), out=p)  # densities per agent
+            joint[t0:t1] = p.neg_().add_(1.0).prod(dim=1).neg_().add_(1.0)
         return joint
 
     def _disc_average(self, q: torch.Tensor, points: torch.Tensor, joint: torch.Tensor,
@@ -199,6 +204,7 @@ class MonteCarloEstimator(RiskEstimator):
         windows = [torch.cat((v.reshape(-1), pad)).unfold(0, window, 1)
                    for v in (points[..., 0], points[..., 1], joint.to(dtype))]
         lane = torch.arange(window, dtype=dtype, device=device)
+        buffers = [torch.empty(RUN_CHUNK, window, dtype=dtype, device=device) for _ in range(3)]
         ones = torch.ones(window, dtype=dtype, device=device)
         flat_prefix = prefix.reshape(-1)
         qx, qy = q[..., 0].reshape(-1), q[..., 1].reshape(-1)
@@ -227,14 +233,23 @@ class MonteCarloEstimator(RiskEstimator):
                     owner = owner.index_select(0, piece_of)
                 q_index = (rollout_base + sel[None, :]).reshape(-1).index_select(0, owner)
                 flat_start = starts + (sel * n)[None, :].expand(k, -1).reshape(-1).index_select(0, owner)
-                wx, wy, wp = (w.index_select(0, flat_start) for w in windows)
-                dx = wx.sub_(qx.index_select(0, q_index)[:, None])
-                dy = wy.sub_(qy.index_select(0, q_index)[:, None])
-                distance2 = torch.addcmul(dx.mul_(dx), dy, dy)
-                inside = torch.le(distance2, radius * radius, out=dx)
-                inside.mul_(torch.lt(lane[None, :], lengths.to(dtype)[:, None], out=dy))
-                g_total.view(-1).index_add_(0, owner, torch.mv(wp.mul_(inside), ones).to(torch.float64))
-                g_count.view(-1).index_add_(0, owner, torch.mv(inside, ones).to(torch.float64))
+                qx_run = qx.index_select(0, q_index)[:, None]
+                qy_run = qy.index_select(0, q_index)[:, None]
+                length_run = lengths.to(dtype)[:, None]
+                sums = torch.empty(owner.numel(), 2, dtype=dtype, device=device)
+                for c0 in range(0, owner.numel(), RUN_CHUNK):  # cache-sized blocks of runs
+                    c1 = min(owner.numel(), c0 + RUN_CHUNK)
+                    wx, wy, wp = (torch.index_select(w, 0, flat_start[c0:c1], out=b[: c1 - c0])
+                                  for w, b in zip(windows, buffers))
+                    dx = wx.sub_(qx_run[c0:c1]).square_()
+                    dy = wy.sub_(qy_run[c0:c1])
+                    inside = torch.le(dx.addcmul_(dy, dy), radius * radius, out=dx)
+                    inside.mul_(torch.lt(lane[None, :], length_run[c0:c1], out=dy))
+                    torch.mv(wp.mul_(inside), ones, out=sums[c0:c1, 0])
+                    torch.mv(inside, ones, out=sums[c0:c1, 1])
+                sums = sums.to(torch.float64)
+                g_total.view(-1).index_add_(0, owner, sums[:, 0])
+                g_count.view(-1).index_add_(0, owner, sums[:, 1])
             total.index_copy_(1, sel, g_total)
             count.index_copy_(1, sel, g_count)
         estimate = total.mul_(math.pi * radius * radius).div_(count.clamp_min(1.0))
