@@ -22,12 +22,12 @@ T = 20, 4–12 pedestrians); costs are one CPU thread of the development machine
   disc: the noncentral χ² CDF as a Poisson series (Horner in d²/2s²) or Gauss–Hermite for isotropic
   modes, a rotated 1-D Gauss–Legendre integral (24 nodes, only where the mode can reach the disc)
   for anisotropic ones (:mod:`.exact`, :mod:`.disc_mass`). Error < 1e-6 (float32; 1e-7 float64).
-  Cost ~2–3 ms for 12 isotropic agents, ~5 ms for 8 agents × 4 modes, 5–10 ms when anisotropic.
+  Cost ~3 ms for 12 isotropic agents, ~5–6 ms for 8 agents × 4 modes, 5–15 ms when anisotropic.
 - ``monte_carlo`` — the paper's estimator exactly (rectangle per step, N_mc uniform points drawn once,
   P_joint = 1 − Π(1 − p) on *densities*, P̂ = π r² / N_in Σ P_joint 1[in disc]) with a sorted
   band/cell structure instead of the dense K × N_mc mask (:mod:`.monte_carlo`, which also documents
   the density-mixing bias). Misclassified ~0.4 %, mean abs. error ~3e-3, N_mc = 20000. Cost
-  ~80–100 ms for 12 agents (the disc sums dominate; ~2× more for 8 × 4 modes).
+  70–110 ms (the disc sums dominate; see :mod:`.monte_carlo`).
 - ``grid`` — exact disc masses at the nodes of a per-step grid whose spacing follows the sharpest
   mode, joint on the grid, bilinear interpolation at the rollouts (:mod:`.grid`), any mixture.
   Misclassified ~0.04 %, max error ~3e-3. Cost independent of K once the rollouts fill the grid; at

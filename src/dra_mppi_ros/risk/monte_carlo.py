@@ -32,8 +32,14 @@ horizontal bands, by x within a band, with a table of where each of C x-cells st
 P_joint values are prefix-summed in that order; per rollout and band the chord of the disc at the
 band's far edge gives a run of cells entirely inside the disc (summed from the prefix sums, no
 test), and only the points between the inner and the outer chord are tested one by one (their
-count ≈ 4 (r/W_t) N_mc / B per disc). Densities are one small matmul per step on quadratic features
-(modes farther than 12 σ from the rectangle skipped), exponents clamped at −80.
+count ≈ 4 (r/W_t) N_mc / B per disc). Steps whose rectangle is barely larger than a disc (where a
+disc spans almost every band) instead test every point against every disc with one matmul per
+block of rollouts (−2 q·x + ‖x‖² ≤ r² − ‖q‖²), chosen per step by a cost model. Densities are one
+small matmul per step on quadratic features (modes farther than 12 σ from the rectangle skipped),
+exponents clamped at −80. Measured on one CPU thread, K = 400, T = 20, N_mc = 20000: 70–110 ms per
+call (4–12 agents, 8 × 4 modes), about 3× the 30 ms aimed at: the work is ~10⁶ band entries and
+tested points per call, and each costs ~50 ns in eager torch (gathers, scatters, many small ops);
+a fused/compiled kernel would be needed to go further.
 
 Agents with different radii: the rectangle uses the largest radius; agents are grouped by radius,
 each group gets the paper's estimate with its own disc, and the groups are combined by
