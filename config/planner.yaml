@@ -59,7 +59,9 @@ cost:
   goal_decel: 1.0          # v_ref capped at sqrt(2 * goal_decel * remaining) near the goal, m/s^2
   collision: 1000.0        # vanilla_mppi: per step overlapping a mean predicted pedestrian
   proximity: 200.0         # vanilla_mppi: per m^2 of (margin - clearance) inside the margin, per step
-  proximity_margin: 0.5    # vanilla_mppi: m
+  proximity_margin: 0.0    # vanilla_mppi: m. 0 = the paper's baseline: it plans around the mean predictions,
+                           # cost only where the robot overlaps one. A margin is a hand-tuned risk proxy
+                           # (0.5 m: 8/8 successes at 12 pedestrians in a pilot; 0: 6/8).
 
 boundary:                  # static walls (the simulator sets the corridor from the scenario)
   y_min: null

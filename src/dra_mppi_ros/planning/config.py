@@ -81,7 +81,8 @@ COST_SCHEMA = Schema(
                            minimum=0.0),
         "proximity": Field("float", 200.0, "vanilla_mppi: weight of (margin - clearance)^2 inside the margin [1/m^2]",
                            minimum=0.0),
-        "proximity_margin": Field("float", 0.5, "vanilla_mppi: clearance below which proximity is penalised [m]",
+        "proximity_margin": Field("float", 0.0, "vanilla_mppi: clearance below which proximity is penalised [m]; "
+                                  "0: the paper's baseline (collision cost with the mean predictions only)",
                                   minimum=0.0),
     },
     doc="Cost weights (paper eq. cost): tracking, speed, rotation, risk, walls; vanilla collision terms.",
