@@ -11,6 +11,7 @@ import torch
 
 from dra_mppi_ros.risk import make_estimator
 from dra_mppi_ros.risk.inputs import prepare_inputs
+from dra_mppi_ros.risk.monte_carlo import cpu_kernel
 from dra_mppi_ros.risk.scenes import crowd_scene
 
 R = 0.6
@@ -48,18 +49,46 @@ def paper_formula(estimator, positions, means, covs, weights, radius):
     return (1 - out).clamp(0, 1)
 
 
+PATHS = ("kernel", "torch") if cpu_kernel() is not None else ("torch",)
+
+
+def _on_path(estimator, path):
+    """Force the estimator onto the compiled kernel or the eager torch path."""
+    if path == "torch":
+        estimator._kernel = None
+    assert (estimator._kernel is not None) == (path == "kernel")
+    return estimator
+
+
+@pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize("bands,cells,dense", [(128, 256, "never"), (7, 3, "never"), (96, 1024, "always"),
                                                (96, 1024, "auto")])
-def test_matches_the_dense_paper_formula(bands, cells, dense):
+def test_matches_the_dense_paper_formula(bands, cells, dense, path):
     rng = np.random.default_rng(5)
     scene = crowd_scene(rng, agents=5, modes=2, anisotropic=True, rollouts=40, horizon=6)
     radius = np.array([0.6, 0.6, 0.5, 0.6, 0.5])
-    est = make_estimator("monte_carlo", n_mc=3000, seed=1, bands=bands, cells=cells, dense=dense,
-                         dtype=torch.float64)
+    est = _on_path(make_estimator("monte_carlo", n_mc=3000, seed=1, bands=bands, cells=cells, dense=dense,
+                                  dtype=torch.float64), path)
     got = est(scene.positions, scene.means, scene.covariances, scene.weights, radius)
     expected = paper_formula(est, scene.positions, scene.means, scene.covariances, scene.weights, radius)
     assert expected.max() > 0.1
     assert (got - expected).abs().max() < 1e-9
+
+
+@pytest.mark.skipif(cpu_kernel() is None, reason="numba kernel not available")
+def test_kernel_and_torch_paths_agree_at_production_size():
+    """K = 400, T = 20, N_mc = 20000, 12 agents: in float64 the kernel and the torch path agree to
+    rounding; the float32 kernel (float64 inside) stays within float32 input rounding of them."""
+    rng = np.random.default_rng(11)
+    for modes, anisotropic in ((1, False), (4, True)):
+        scene = crowd_scene(rng, agents=12, modes=modes, anisotropic=anisotropic, rollouts=400, horizon=20)
+        kernel = make_estimator("monte_carlo", dtype=torch.float64)(*scene.arrays)
+        eager = _on_path(make_estimator("monte_carlo", dtype=torch.float64), "torch")(*scene.arrays)
+        single = make_estimator("monte_carlo")(*scene.arrays)
+        assert kernel.max() > 0.5
+        assert (kernel - eager).abs().max() < 1e-9
+        assert single.dtype == torch.float32
+        assert (single.double() - kernel).abs().max() < 1e-4
 
 
 def test_deterministic_with_a_seed():

@@ -48,9 +48,11 @@ each group gets the paper's estimate with its own disc, and the groups are combi
 
 from __future__ import annotations
 
+import logging
 import math
-from typing import Dict, Optional, Tuple, Union
+from typing import Callable, Dict, Optional, Tuple, Union
 
+import numpy as np
 import torch
 
 from dra_mppi_ros.risk.disc_mass import principal_axes
@@ -64,6 +66,25 @@ RUN_CHUNK = 32768
 #: Modes whose mean is farther than this many major-axis standard deviations from the sampling
 #: rectangle are skipped at that step (their density there is below e^{−72}).
 SKIP_SIGMAS = 12.0
+
+_LOG = logging.getLogger(__name__)
+_KERNEL_STATE: Dict[str, object] = {}
+
+
+def cpu_kernel() -> Optional[Callable[..., None]]:
+    """The compiled CPU kernel of :mod:`.monte_carlo_kernel` (compiled once per process, at the first
+    estimator's construction), or None when numba is not importable or cannot compile here (the
+    reason is logged once at debug level and the torch path is used)."""
+    if "kernel" not in _KERNEL_STATE:
+        try:
+            from dra_mppi_ros.risk.monte_carlo_kernel import compile_kernel
+
+            _KERNEL_STATE["kernel"] = compile_kernel()
+        except Exception as error:  # ImportError, or any numba compilation failure
+            _LOG.debug("monte_carlo: numba kernel unavailable (%s: %s); using the torch path",
+                       type(error).__name__, error)
+            _KERNEL_STATE["kernel"] = None
+    return _KERNEL_STATE["kernel"]  # type: ignore[return-value]
 
 
 class MonteCarloEstimator(RiskEstimator):
@@ -106,6 +127,13 @@ class MonteCarloEstimator(RiskEstimator):
         #: Index of the first sorted point of cell (band b, x-cell c), flat [B * (C + 1)].
         self.cell_start = start
         self._device_tables: Dict[Tuple[str, torch.dtype], Tuple[torch.Tensor, torch.Tensor]] = {}
+        # CPU inputs go through the compiled kernel (compiled here, not in the first call).
+        on_cpu = self.device is None or self.device.type == "cpu"
+        self._kernel = cpu_kernel() if on_cpu else None
+        if self._kernel is not None:
+            self._unit_x = np.ascontiguousarray(unit[order][:, 0].numpy())
+            self._unit_y = np.ascontiguousarray(unit[order][:, 1].numpy())
+            self._cell_start = np.ascontiguousarray(start.numpy().astype(np.int64))
 
     def _tables(self, device: torch.device) -> Tuple[torch.Tensor, torch.Tensor]:
         key = (str(device), self.dtype)
@@ -115,6 +143,71 @@ class MonteCarloEstimator(RiskEstimator):
         return self._device_tables[key]
 
     def joint_probability(self, inputs: MixtureInputs) -> torch.Tensor:
+        if self._kernel is not None and inputs.positions.device.type == "cpu":
+            return self._joint_probability_kernel(inputs)
+        return self._joint_probability_torch(inputs)
+
+    #: Cost model (ns) of the kernel's dense choice: per (rollout, band) entry, per tested point, per
+    #: (rollout, point) pair of the dense test.
+    KERNEL_ENTRY_NS, KERNEL_POINT_NS, KERNEL_PAIR_NS = 15.0, 2.0, 1.2
+
+    def _joint_probability_kernel(self, inputs: MixtureInputs) -> torch.Tensor:
+        """The same estimate by the compiled kernel (float64 inside), CPU tensors only."""
+        q = inputs.positions.to(torch.float64)
+        radii = inputs.agent_radius.to(torch.float64)
+        r_max = radii.max()
+        low = q.amin(dim=0) - r_max  # [T, 2]
+        size = q.amax(dim=0) + r_max - low  # [T, 2]
+        centre = low + 0.5 * size
+        rel = q - centre[None]
+        qx = np.ascontiguousarray(rel[..., 0].numpy())
+        qy = np.ascontiguousarray(rel[..., 1].numpy())
+        size_np = np.ascontiguousarray(size.numpy())
+        k, steps = qx.shape
+        survival = None
+        for group_radius in torch.unique(radii).tolist():
+            modes, agent_start = self._kernel_modes(inputs, radii[inputs.agent] == group_radius, centre)
+            cy = (rel[..., 1] / size[None, :, 1] + 0.5) * self.bands
+            half_y = group_radius / size[:, 1] * self.bands
+            first = torch.floor(cy - half_y).clamp_(0, self.bands - 1)
+            last = torch.floor(cy + half_y).clamp_(0, self.bands - 1)
+            spans = ((last - first).amax(dim=0) + 1).tolist()
+            dense_steps = self._dense_steps(spans, (group_radius / size[:, 0]).tolist(), k, self.n_mc,
+                                            (self.KERNEL_ENTRY_NS, self.KERNEL_POINT_NS, self.KERNEL_PAIR_NS))
+            dense = np.zeros(steps, dtype=np.bool_)
+            dense[sorted(dense_steps)] = True
+            out = np.empty((k, steps))
+            self._kernel(self._unit_x, self._unit_y, self._cell_start, self.bands, self.cells, qx, qy,
+                         size_np, modes, agent_start, float(group_radius), dense, MIN_EXPONENT, out)
+            group_survival = 1.0 - torch.from_numpy(out)
+            survival = group_survival if survival is None else survival * group_survival
+        return (1.0 - survival).clamp_(0.0, 1.0).to(self.dtype)
+
+    @staticmethod
+    def _kernel_modes(inputs: MixtureInputs, in_group: torch.Tensor,
+                      centre: torch.Tensor) -> Tuple[np.ndarray, np.ndarray]:
+        """The kernel's mode table [T, Q, 6] (mean relative to ``centre``, precision a00, a01, a11,
+        log(w / (2π σ₁σ₂))), modes grouped by agent, and the agents' first-mode indices [A + 1]."""
+        idx = torch.nonzero(in_group).reshape(-1)
+        owner = inputs.agent[idx]
+        order = torch.argsort(owner, stable=True)
+        idx, owner = idx[order], owner[order]
+        _, counts = torch.unique_consecutive(owner, return_counts=True)
+        agent_start = np.zeros(counts.numel() + 1, dtype=np.int64)
+        np.cumsum(counts.numpy(), out=agent_start[1:])
+        mean = inputs.means[idx].to(torch.float64).transpose(0, 1) - centre[:, None, :]  # [T, Q, 2]
+        axis, minor_std, major_std = principal_axes(
+            inputs.covariances[idx].to(torch.float64).transpose(0, 1), MIN_STD)
+        ex, ey = axis[..., 0], axis[..., 1]
+        p1, p2 = 1.0 / minor_std**2, 1.0 / major_std**2
+        log_norm = (torch.log(inputs.weights[idx].to(torch.float64))[None, :]
+                    - torch.log(2.0 * math.pi * minor_std * major_std))
+        modes = torch.stack((mean[..., 0], mean[..., 1], p1 * ex * ex + p2 * ey * ey, (p1 - p2) * ex * ey,
+                             p1 * ey * ey + p2 * ex * ex, log_norm), dim=-1)
+        return np.ascontiguousarray(modes.numpy()), agent_start
+
+    def _joint_probability_torch(self, inputs: MixtureInputs) -> torch.Tensor:
+        """The eager torch path (CUDA tensors, or CPU without numba)."""
         q = inputs.positions
         unit, cell_start = self._tables(q.device)
         radii = inputs.agent_radius
@@ -265,15 +358,19 @@ class MonteCarloEstimator(RiskEstimator):
     #: (rollout, point) pair of the dense test.
     ENTRY_NS, POINT_NS, PAIR_NS = 70.0, 45.0, 0.7
 
-    def _dense_steps(self, spans, half_widths, k: int, n: int) -> set:
-        """Steps whose dense K × N test is predicted cheaper than the band structure."""
+    def _dense_steps(self, spans, half_widths, k: int, n: int,
+                     costs: Optional[Tuple[float, float, float]] = None) -> set:
+        """Steps whose dense K × N test is predicted cheaper than the band structure (``costs``:
+        entry, point and pair costs in ns; the torch path's by default)."""
         if self.dense != "auto":
             return set(range(len(spans))) if self.dense == "always" else set()
+        entry_ns, point_ns, pair_ns = costs if costs is not None else (self.ENTRY_NS, self.POINT_NS,
+                                                                        self.PAIR_NS)
         chosen = set()
         for t, (span, a) in enumerate(zip(spans, half_widths)):
             ambiguous = 4.0 * a * n / self.bands + 2.0 * span * n / (self.bands * self.cells)
-            band_cost = k * (span * self.ENTRY_NS + ambiguous * self.POINT_NS)
-            if k * n * self.PAIR_NS < band_cost:
+            band_cost = k * (span * entry_ns + ambiguous * point_ns)
+            if k * n * pair_ns < band_cost:
                 chosen.add(t)
         return chosen
 
