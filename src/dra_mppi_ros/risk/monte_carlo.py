@@ -32,14 +32,18 @@ horizontal bands, by x within a band, with a table of where each of C x-cells st
 P_joint values are prefix-summed in that order; per rollout and band the chord of the disc at the
 band's far edge gives a run of cells entirely inside the disc (summed from the prefix sums, no
 test), and only the points between the inner and the outer chord are tested one by one (their
-count ≈ 4 (r/W_t) N_mc / B per disc). Steps whose rectangle is barely larger than a disc (where a
-disc spans almost every band) instead test every point against every disc with one matmul per
-block of rollouts (−2 q·x + ‖x‖² ≤ r² − ‖q‖²), chosen per step by a cost model. Densities are one
-small matmul per step on quadratic features (modes farther than 12 σ from the rectangle skipped),
-exponents clamped at −80. Measured on one CPU thread, K = 400, T = 20, N_mc = 20000: 70–110 ms per
-call (4–12 agents, 8 × 4 modes), about 3× the 30 ms aimed at: the work is ~10⁶ band entries and
-tested points per call, and each costs ~50 ns in eager torch (gathers, scatters, many small ops);
-a fused/compiled kernel would be needed to go further.
+count ≈ 4 (r/W_t) N_mc / B per disc). Steps whose rectangle is barely larger than a disc may instead
+test every point against every disc, chosen per step by a cost model.
+
+On CPU tensors this runs in a compiled numba kernel (:mod:`.monte_carlo_kernel`, float64 inside,
+compiled or loaded from numba's cache once per process at construction, ~1–3 s the first time):
+densities only over each agent's significance box (exponents ≥ :data:`KERNEL_MIN_EXPONENT`), then
+the band/cell sums. Measured on one CPU thread, K = 400, T = 20, N_mc = 20000
+(``scripts/benchmark_risk``): ~20–30 ms per call for 4–12 agents, ~30–40 ms for 8 × 4 modes; the
+full planner step 22–43 ms. CUDA tensors, or a CPU without numba, use the eager torch path
+(densities by one small matmul per step on quadratic features, modes farther than 12 σ from the
+rectangle skipped, exponents clamped at −80; disc sums with gathers and matmuls): 70–110 ms per call
+on one CPU thread. Both paths agree to float64 rounding (test).
 
 Agents with different radii: the rectangle uses the largest radius; agents are grouped by radius,
 each group gets the paper's estimate with its own disc, and the groups are combined by
@@ -66,6 +70,11 @@ RUN_CHUNK = 32768
 #: Modes whose mean is farther than this many major-axis standard deviations from the sampling
 #: rectangle are skipped at that step (their density there is below e^{−72}).
 SKIP_SIGMAS = 12.0
+
+#: The kernel takes ``exp`` only where a mode's exponent is at least this: each dropped term is
+#: < e^{−40} ≈ 4e-18, so P_joint moves by < Q · 4e-18 and P̂ by < π r² Q · 4e-18 (≈ 1.5e-16 for
+#: Q = 32, r = 0.6 m), below float64 rounding of the result; halves the exps against −80.
+KERNEL_MIN_EXPONENT = -40.0
 
 _LOG = logging.getLogger(__name__)
 _KERNEL_STATE: Dict[str, object] = {}
@@ -178,7 +187,8 @@ class MonteCarloEstimator(RiskEstimator):
             dense[sorted(dense_steps)] = True
             out = np.empty((k, steps))
             self._kernel(self._unit_x, self._unit_y, self._cell_start, self.bands, self.cells, qx, qy,
-                         size_np, modes, agent_start, float(group_radius), dense, MIN_EXPONENT, out)
+                         size_np, modes, agent_start, float(group_radius), dense, KERNEL_MIN_EXPONENT,
+                         out)
             group_survival = 1.0 - torch.from_numpy(out)
             survival = group_survival if survival is None else survival * group_survival
         return (1.0 - survival).clamp_(0.0, 1.0).to(self.dtype)

@@ -133,7 +133,7 @@ def _disc_estimates(ux, uy, cell_start, bands, cells, qx, qy, size, modes, agent
             first = int(min(max(math.floor(cy - half_y), 0.0), bands - 1.0))
             last = int(min(max(math.floor(cy + half_y), 0.0), bands - 1.0))
             total = 0.0
-            count = 0
+            count = 0.0
             for b in range(first, last + 1):
                 lo = b - cy
                 near = max(max(lo, -1.0 - lo), 0.0) * inv_half_y
@@ -151,19 +151,19 @@ def _disc_estimates(ux, uy, cell_start, bands, cells, qx, qy, size, modes, agent
                 i_d = cell_start[base + int(c_d)]
                 total += prefix[i_c] - prefix[i_b]
                 count += i_c - i_b
-                for j in range(i_a, i_b):
+                for j in range(i_a, i_b):  # branch-free: inside/outside is a coin flip here
                     dx = px[j] - x0
                     dy = py[j] - y0
-                    if dx * dx + dy * dy <= r2:
-                        total += joint[j]
-                        count += 1
-                for j in range(i_c, i_d):
+                    inside = 1.0 if dx * dx + dy * dy <= r2 else 0.0
+                    total += inside * joint[j]
+                    count += inside
+                for j in range(i_c, i_d):  # branch-free: inside/outside is a coin flip here
                     dx = px[j] - x0
                     dy = py[j] - y0
-                    if dx * dx + dy * dy <= r2:
-                        total += joint[j]
-                        count += 1
-            out[k, t] = area * total / count if count > 0 else 0.0
+                    inside = 1.0 if dx * dx + dy * dy <= r2 else 0.0
+                    total += inside * joint[j]
+                    count += inside
+            out[k, t] = area * total / count if count > 0.0 else 0.0
 
 
 _KERNEL: Optional[Callable[..., None]] = None
