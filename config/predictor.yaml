@@ -8,4 +8,6 @@ markov_chain:
   switch_probability: 0.025        # per step: horizontal -> diagonal (absorbing), paper: 0.025
   switch_interval: 5               # steps per mode: T=20 -> 4 modes (paper)
   diagonal_y_sign: 1               # diagonal B = [1/sqrt2, +-1/sqrt2]; x keeps the sign of vx
-  infer_state_from_heading: false  # heading > 22.5 deg: already diagonal, one mode of weight 1
+  infer_state_from_heading: true   # heading > 22.5 deg: already diagonal (absorbing), one mode of weight 1.
+                                   # false: every agent starts horizontal (the paper's text); a pedestrian that
+                                   # has turned is then forecast walking straight on (90% SR vs 100% at 8 ped.)

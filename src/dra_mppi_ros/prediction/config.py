@@ -23,7 +23,7 @@ MARKOV_CHAIN_SCHEMA = Schema(
             choices=(1, -1),
         ),
         "infer_state_from_heading": Field(
-            "bool", False,
+            "bool", True,
             "a pedestrian heading closer to the diagonal than to the horizontal (> 22.5 deg) is taken to be "
             "in the diagonal state already: one diagonal mode with weight 1 along its own y sign",
         ),

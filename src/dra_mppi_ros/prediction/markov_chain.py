@@ -24,9 +24,12 @@ time, ``(v dt)² Var[n_i | block] (d - h)(d - h)ᵀ``, to the noise model's ``(i
 tracker's uncertainty when configured). So no mass of the chain is left out, and a block's mixture
 of switch times is covered by its mode instead of being collapsed on the block's first step.
 
-Option ``infer_state_from_heading``: a pedestrian whose velocity points closer to the diagonal than to
-the horizontal (more than 22.5°) has switched already; as the diagonal state is absorbing its forecast
-is one diagonal mode (weight 1, the other modes copies with weight 0).
+Option ``infer_state_from_heading`` (default on): a pedestrian whose velocity points closer to the
+diagonal than to the horizontal (more than 22.5°) has switched already; as the diagonal state is
+absorbing its forecast is one diagonal mode (weight 1, the other modes copies with weight 0). The chain's
+state is observable, so the forecast conditions on it; without this a pedestrian that has turned is
+forecast as if still horizontal, and in the 8-pedestrian multimodal corridor DRA-MPPI then collided in
+10 of 100 runs (0 of 100 with it; RESULTS.md).
 """
 
 from __future__ import annotations
