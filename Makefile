@@ -62,10 +62,10 @@ unit: setup
 test: setup lint unit
 
 demo: setup
-	$(ROSENV) && $(PY) scripts/demo
+	$(ROSENV) && $(PY) scripts/demo $(ARGS)
 
 experiments: setup
-	$(ROSENV) && $(PY) scripts/run_paper_experiments
+	$(ROSENV) && $(PY) scripts/run_paper_experiments $(ARGS)  # e.g. make experiments ARGS="--runs 10"
 
 benchmark: setup
 	$(ROSENV) && $(PY) scripts/benchmark_planner

@@ -26,8 +26,9 @@ T = 20, 4–12 pedestrians); costs are one CPU thread of the development machine
 - ``monte_carlo`` — the paper's estimator exactly (rectangle per step, N_mc uniform points drawn once,
   P_joint = 1 − Π(1 − p) on *densities*, P̂ = π r² / N_in Σ P_joint 1[in disc]) with a sorted
   band/cell structure instead of the dense K × N_mc mask (:mod:`.monte_carlo`, which also documents
-  the density-mixing bias). Misclassified ~0.4 %, mean abs. error ~3e-3, N_mc = 20000. Cost
-  70–110 ms (the disc sums dominate; see :mod:`.monte_carlo`).
+  the density-mixing bias). Misclassified ~0.4 %, mean abs. error ~3e-3, N_mc = 20000. Cost on a CPU
+  ~21–32 ms with the numba kernel (:mod:`.monte_carlo_kernel`, compiled at construction), 70–110 ms in
+  plain torch (CUDA tensors, or no numba); see :mod:`.monte_carlo`.
 - ``grid`` — exact disc masses at the nodes of a per-step grid whose spacing follows the sharpest
   mode, joint on the grid, bilinear interpolation at the rollouts (:mod:`.grid`), any mixture.
   Misclassified ~0.04 %, max error ~3e-3. Cost independent of K once the rollouts fill the grid; at
