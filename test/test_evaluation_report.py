@@ -242,3 +242,10 @@ def test_report_written_with_tables_figures_and_provenance(tmp_path):
                    "DRA-MPPI (paper) | 19.71 (0.26)", "## Expected shape"):
         assert needle in text, needle
     assert os.path.isfile(str(plots / "summary.csv")) and str(results) in written
+    assert "## Analysis" not in text  # none written yet
+
+    (plots / "analysis.md").write_text("Vanilla collides because it grazes the mean predictions.\n")
+    write_report(str(results), str(plots), scores, summarize(scores), SCORING_SCHEMA.defaults(), settings)
+    text = results.read_text()
+    assert "## Analysis\n\nVanilla collides because it grazes the mean predictions.\n" in text
+    assert text.index("## Analysis") < text.index("## Runner and scorer agree")

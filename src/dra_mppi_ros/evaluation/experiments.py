@@ -307,6 +307,20 @@ def runner_agreement(scores: Sequence[RunScore], out: str) -> Tuple[int, List[st
     return compared, mismatches
 
 
+#: Hand-written analysis kept beside the plots; regenerating the report keeps it (see write_report).
+ANALYSIS_FILE = "analysis.md"
+
+
+def analysis_section(plots_dir: str) -> str:
+    """``## Analysis`` from ``<plots_dir>/analysis.md`` (written by a person, survives regeneration), or ""."""
+    path = os.path.join(plots_dir, ANALYSIS_FILE)
+    if not os.path.isfile(path):
+        return ""
+    with open(path) as stream:
+        text = stream.read().strip()
+    return "## Analysis\n\n%s\n" % text if text else ""
+
+
 def write_report(
     path: str,
     plots_dir: str,
@@ -364,6 +378,7 @@ def write_report(
         "",
         "\n".join(shape_checks(summaries, float(settings["clear_margin"]))) or "No DRA-MPPI runs.",
         "",
+        analysis_section(plots_dir),
         "## Runner and scorer agree",
         "",
         "%d runs compared (outcome, goal time, first collided pedestrian): %s" % (
