@@ -19,7 +19,6 @@ import argparse
 import datetime
 import json
 import math
-import multiprocessing
 import os
 import sys
 import time
@@ -43,6 +42,7 @@ from dra_mppi_ros.evaluation.tables import (
     summary_csv,
 )
 from dra_mppi_ros.simulation.config_files import config_path
+from dra_mppi_ros.simulation.runner import run_tasks
 from dra_mppi_ros.simulation.scenario import Scenario
 
 EXPERIMENTS_SCHEMA = Schema(
@@ -66,7 +66,6 @@ EXPERIMENTS_SCHEMA = Schema(
     }
 )
 
-_THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
 def load_experiments_config(path: Optional[str] = None) -> Dict[str, Any]:
@@ -140,22 +139,6 @@ def plan_tasks(
     return tasks, expected, skipped
 
 
-def _init_worker() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-    try:
-        torch.set_num_interop_threads(1)
-    except RuntimeError:
-        pass
-
-
-def _run_task(task: Dict[str, Any]) -> Dict[str, Any]:
-    from dra_mppi_ros.simulation.runner import run_task
-
-    return run_task(task)
-
-
 def format_duration(seconds: float) -> str:
     seconds = max(0.0, float(seconds))
     if seconds < 90:
@@ -163,43 +146,6 @@ def format_duration(seconds: float) -> str:
     if seconds < 5400:
         return "%.0f min" % (seconds / 60.0)
     return "%.1f h" % (seconds / 3600.0)
-
-
-def run_tasks(tasks: List[Dict[str, Any]], jobs: int, progress: bool = True) -> List[Dict[str, Any]]:
-    """Run ``tasks`` in ``jobs`` spawned processes with a progress bar; returns the runner's outcome dicts."""
-    from tqdm import tqdm
-
-    outcomes: List[Dict[str, Any]] = []
-    if not tasks:
-        return outcomes
-    jobs = max(1, min(jobs, len(tasks)))
-    bar = tqdm(total=len(tasks), desc="runs", unit="run", disable=not progress, file=sys.stderr)
-    pool = None
-    try:
-        if jobs == 1:
-            _init_worker()
-            results = map(_run_task, tasks)
-        else:
-            for var in _THREAD_VARIABLES:  # read by torch / BLAS at import in the spawned workers
-                os.environ[var] = "1"
-            pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker)
-            results = pool.imap_unordered(_run_task, tasks)
-        for result in results:
-            outcomes.append(result)
-            bar.update(1)
-            bar.set_postfix({k: sum(1 for o in outcomes if o["outcome"] == k)
-                             for k in ("success", "collision", "timeout", "failed")}, refresh=False)
-        if pool is not None:
-            pool.close()
-            pool.join()
-    except BaseException:
-        if pool is not None:
-            pool.terminate()
-            pool.join()
-        raise
-    finally:
-        bar.close()
-    return outcomes
 
 
 def write_run_logs(out: str, outcomes: Sequence[Dict[str, Any]]) -> None:

@@ -112,6 +112,45 @@ def _write_outcomes(path: str, outcomes: List[Dict[str, Any]]) -> None:
             stream.write(json.dumps(by_index[index], sort_keys=True) + "\n")
 
 
+def run_tasks(tasks: List[Dict[str, Any]], jobs: int, progress: bool = True, desc: str = "runs"
+              ) -> List[Dict[str, Any]]:
+    """Run ``tasks`` (:func:`run_task` dicts) in ``jobs`` spawned processes, one torch thread each, with a
+    progress bar; returns the outcome dicts in completion order. Ctrl-C terminates the workers."""
+    from tqdm import tqdm
+
+    outcomes: List[Dict[str, Any]] = []
+    if not tasks:
+        return outcomes
+    jobs = max(1, min(jobs, len(tasks)))
+    bar = tqdm(total=len(tasks), desc=desc, unit="run", disable=not progress, file=sys.stderr)
+    pool = None
+    try:
+        if jobs == 1:
+            _init_worker()
+            results = map(run_task, tasks)
+        else:
+            for var in _THREAD_VARIABLES:  # read by torch / BLAS at import in the spawned workers
+                os.environ[var] = "1"
+            pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker)
+            results = pool.imap_unordered(run_task, tasks)
+        for result in results:
+            outcomes.append(result)
+            bar.update(1)
+            bar.set_postfix({k: sum(1 for o in outcomes if o["outcome"] == k)
+                             for k in ("success", "collision", "timeout", "failed")}, refresh=False)
+        if pool is not None:
+            pool.close()
+            pool.join()
+    except BaseException:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        raise
+    finally:
+        bar.close()
+    return outcomes
+
+
 def summary_line(scenario: str, planner: str, outcomes: Sequence[Dict[str, Any]]) -> str:
     counts = {k: sum(1 for o in outcomes if o["outcome"] == k) for k in ("success", "collision", "timeout", "failed")}
     finished = [o for o in outcomes if o["outcome"] != "failed"]
@@ -148,32 +187,7 @@ def run_experiments(args: argparse.Namespace) -> int:
              bag_path=os.path.join(args.out, bag_name(name, args.planner, i)))
         for i in range(args.first_run, args.first_run + args.runs)
     ]
-    from tqdm import tqdm
-
-    outcomes: List[Dict[str, Any]] = []
-    bar = tqdm(total=len(tasks), desc="%s %s" % (name, args.planner), unit="run", disable=args.quiet,
-               file=sys.stderr)
-    jobs = min(args.jobs, len(tasks))
-    try:
-        if jobs == 1:
-            _init_worker()
-            results = map(run_task, tasks)
-            pool = None
-        else:
-            for var in _THREAD_VARIABLES:  # read by torch / BLAS at import in the spawned workers
-                os.environ[var] = "1"
-            pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker)
-            results = pool.imap_unordered(run_task, tasks)
-        for result in results:
-            outcomes.append(result)
-            bar.update(1)
-            bar.set_postfix({k: sum(1 for o in outcomes if o["outcome"] == k)
-                             for k in ("success", "collision", "timeout", "failed")}, refresh=False)
-        if pool is not None:
-            pool.close()
-            pool.join()
-    finally:
-        bar.close()
+    outcomes = run_tasks(tasks, args.jobs, progress=not args.quiet, desc="%s %s" % (name, args.planner))
     outcomes.sort(key=lambda o: o["index"])
     failures = [o for o in outcomes if o["outcome"] == "failed"]
     log = _write_failures(args.out, failures)
