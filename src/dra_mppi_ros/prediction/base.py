@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 import logging
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
@@ -53,7 +54,7 @@ class AgentArrays:
         return int(self.ids.shape[0])
 
 
-class Predictor:
+class Predictor(abc.ABC):
     """Base of the predictors: ``predict(snapshot) -> MixturePrediction`` over ``horizon`` steps of ``dt``.
 
     ``config`` is validated by :data:`PREDICTOR_SCHEMA` (None: defaults); a ``name`` given in it must be
@@ -76,9 +77,9 @@ class Predictor:
         self.motion_covariances = motion_noise_covariances(self.horizon, self.dt, self.noise_std)
 
     @property
+    @abc.abstractmethod
     def num_modes(self) -> int:
         """N_m of every prediction this predictor makes."""
-        raise NotImplementedError
 
     def predict(self, snapshot: AgentSnapshot) -> MixturePrediction:
         """Forecast every agent of ``snapshot`` from ``snapshot.stamp`` on; step i is at stamp + (i+1) dt."""
@@ -102,6 +103,6 @@ class Predictor:
             )
         return np.array(covariances)
 
+    @abc.abstractmethod
     def _predict_arrays(self, agents: AgentArrays):
         """``(means [N, N_m, T, 2], covariances [N, N_m, T, 2, 2], weights [N, N_m])`` for N ≥ 1 agents."""
-        raise NotImplementedError

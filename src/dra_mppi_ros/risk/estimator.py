@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 from typing import Optional, Union
 
 import torch
@@ -9,7 +10,7 @@ import torch
 from dra_mppi_ros.risk.inputs import ArrayLike, MixtureInputs, prepare_inputs, resolve_device
 
 
-class RiskEstimator:
+class RiskEstimator(abc.ABC):
     """Callable ``est(positions, means, covariances, weights, radius) -> [K, T]`` joint CP.
 
     ``positions`` [K, T, 2]; ``means`` [N_o, N_m, T, 2]; ``covariances`` [N_o, N_m, T, 2, 2];
@@ -40,6 +41,6 @@ class RiskEstimator:
         with torch.no_grad():
             return self.joint_probability(inputs)
 
+    @abc.abstractmethod
     def joint_probability(self, inputs: MixtureInputs) -> torch.Tensor:
         """Joint CP [K, T] for validated inputs with at least one active mode."""
-        raise NotImplementedError("%s does not implement joint_probability" % type(self).__name__)
