@@ -25,6 +25,36 @@ def to_nanoseconds(t: float) -> int:
     return int(round(float(t) * 1e9))
 
 
+#: PlannerStatus.status codes of the planner's status names.
+STATUS_CODES = {"ok": 0, "braking": 1, "error": 2, "goal_reached": 3}
+
+
+def planner_status_values(fields: Mapping[str, Any]) -> Dict[str, Any]:
+    """PlannerStatus field values (all but ``header`` and ``command``) from ``fields`` by name; missing ones get
+    neutral values, ``status`` may be a code or a name. Shared by the rosbags writer and the rospy node."""
+    status = fields.get("status", 0)
+    if isinstance(status, str):
+        status = STATUS_CODES[status.lower()]
+    return dict(
+        planner=str(fields.get("planner", "")),
+        estimator=str(fields.get("estimator", "")),
+        status=int(status),
+        reason=str(fields.get("reason", "ok")),
+        compute_time=float(fields.get("compute_time", 0.0)),
+        temperature=float(fields.get("temperature", 0.0)),
+        eta=float(fields.get("eta", 0.0)),
+        min_cost=float(fields.get("min_cost", 0.0)),
+        cp_first=float(fields.get("cp_first", 0.0)),
+        cp_max=float(fields.get("cp_max", 0.0)),
+        steps_over_threshold=int(fields.get("steps_over_threshold", 0)),
+        samples_over_threshold=int(fields.get("samples_over_threshold", 0)),
+        num_samples=int(fields.get("num_samples", 0)),
+        num_agents=int(fields.get("num_agents", 0)),
+        dropped_agents=int(fields.get("dropped_agents", 0)),
+        prediction_age=float(fields.get("prediction_age", -1.0)),
+    )
+
+
 class MessageFactory:
     """Builds rosbags message objects for the contract's types from plain values."""
 
@@ -114,24 +144,7 @@ class MessageFactory:
     def planner_status(self, t: float, fields: Mapping[str, Any], frame_id: str = "odom"):
         """``fields`` holds PlannerStatus fields by name; missing ones get neutral values."""
         cmd = fields.get("command", (0.0, 0.0))
-        values = dict(
-            planner=str(fields.get("planner", "")),
-            estimator=str(fields.get("estimator", "")),
-            status=int(fields.get("status", 0)),
-            reason=str(fields.get("reason", "ok")),
-            compute_time=float(fields.get("compute_time", 0.0)),
-            temperature=float(fields.get("temperature", 0.0)),
-            eta=float(fields.get("eta", 0.0)),
-            min_cost=float(fields.get("min_cost", 0.0)),
-            cp_first=float(fields.get("cp_first", 0.0)),
-            cp_max=float(fields.get("cp_max", 0.0)),
-            steps_over_threshold=int(fields.get("steps_over_threshold", 0)),
-            samples_over_threshold=int(fields.get("samples_over_threshold", 0)),
-            num_samples=int(fields.get("num_samples", 0)),
-            num_agents=int(fields.get("num_agents", 0)),
-            dropped_agents=int(fields.get("dropped_agents", 0)),
-            prediction_age=float(fields.get("prediction_age", -1.0)),
-        )
+        values = planner_status_values(fields)
         return self.T["dra_mppi_ros/msg/PlannerStatus"](
             header=self.header(t, frame_id), command=self.twist(cmd[0], 0.0, cmd[1]), **values
         )

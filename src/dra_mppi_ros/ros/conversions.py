@@ -33,20 +33,11 @@ from std_msgs.msg import Header, String
 from tf2_msgs.msg import TFMessage
 
 from dra_mppi_ros.msg import Agent, AgentArray, PlannerStatus, Prediction, PredictionArray
-from dra_mppi_ros.recording.writer import to_nanoseconds
+from dra_mppi_ros.recording.writer import planner_status_values, to_nanoseconds
 from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction
 
 _ZERO36 = (0.0,) * 36
 _ZERO4 = np.zeros(4)
-
-#: PlannerStatus.status codes by name.
-STATUS_CODES = {
-    "OK": PlannerStatus.OK,
-    "BRAKING": PlannerStatus.BRAKING,
-    "ERROR": PlannerStatus.ERROR,
-    "GOAL_REACHED": PlannerStatus.GOAL_REACHED,
-}
-
 
 class MessageError(ValueError):
     """An incoming message cannot be converted; the text names the message type and the field."""
@@ -278,27 +269,9 @@ def prediction_array_to_mixture(msg: PredictionArray, horizon: Optional[int] = N
 def planner_status(t: float, fields: Mapping[str, Any], frame_id: str = "odom") -> PlannerStatus:
     """``fields`` holds PlannerStatus fields by name (``status`` as a code or a name); missing ones neutral."""
     cmd = fields.get("command", (0.0, 0.0))
-    status = fields.get("status", 0)
-    if isinstance(status, str):
-        status = STATUS_CODES[status]
     return PlannerStatus(
         header=header(t, frame_id),
-        planner=str(fields.get("planner", "")),
-        estimator=str(fields.get("estimator", "")),
-        status=int(status),
-        reason=str(fields.get("reason", "ok")),
-        compute_time=float(fields.get("compute_time", 0.0)),
-        temperature=float(fields.get("temperature", 0.0)),
-        eta=float(fields.get("eta", 0.0)),
-        min_cost=float(fields.get("min_cost", 0.0)),
-        cp_first=float(fields.get("cp_first", 0.0)),
-        cp_max=float(fields.get("cp_max", 0.0)),
-        steps_over_threshold=int(fields.get("steps_over_threshold", 0)),
-        samples_over_threshold=int(fields.get("samples_over_threshold", 0)),
-        num_samples=int(fields.get("num_samples", 0)),
-        num_agents=int(fields.get("num_agents", 0)),
-        dropped_agents=int(fields.get("dropped_agents", 0)),
-        prediction_age=float(fields.get("prediction_age", -1.0)),
+        **planner_status_values(fields),
         command=twist(cmd[0], 0.0, cmd[1]),
     )
 

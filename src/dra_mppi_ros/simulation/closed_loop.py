@@ -36,15 +36,13 @@ import torch
 from dra_mppi_ros.configuration import ConfigError, load_yaml
 from dra_mppi_ros.planning import make_planner, merge_config, validate_planner_config
 from dra_mppi_ros.recording import RunRecorder
+from dra_mppi_ros.recording.writer import STATUS_CODES
 from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.crowd import Crowd, steps_per_period
 from dra_mppi_ros.simulation.perception import Perception, SimulatedDetector
 from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.simulation.social_force import SIMULATOR_SCHEMA
 from dra_mppi_ros.types import STATE_PSI, STATE_V, AgentSnapshot
-
-#: PlannerStatus.status codes of the planner's status names.
-STATUS_CODES = {"ok": 0, "braking": 1, "error": 2, "goal_reached": 3}
 
 #: Episode outcomes; ``failed``: the run raised (set by the runner).
 OUTCOMES = ("success", "collision", "timeout", "failed")
