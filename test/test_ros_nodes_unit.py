@@ -152,8 +152,8 @@ def test_simulated_world_steps_exactly_as_the_headless_runner(ros_env, tmp_path)
     """Replaying the runner's commands through the simulator node's world reproduces its bag step for step."""
     import torch
 
-    from dra_mppi_ros.ros.simulator_node import SimulatedWorld
     from dra_mppi_ros.simulation.closed_loop import planner_config_for, run_episode, simulator_config_for
+    from dra_mppi_ros.simulation.world import SimulatedWorld
 
     torch.set_num_threads(1)
     scenario = Scenario.from_dict({"name": "parity", "timeout": 2.0, "seed": 5, "pedestrians": {"count": 3},
@@ -172,7 +172,9 @@ def test_simulated_world_steps_exactly_as_the_headless_runner(ros_env, tmp_path)
                 truth.append([[a.pose.position.x, a.pose.position.y] for a in msg.agents])
             elif conn.topic == "/cmd_vel":
                 commands.append((t * 1e-9, msg.linear.x, msg.angular.z))
-    world = SimulatedWorld(scenario, simulator_config_for(scenario), planner_config_for(scenario), seed=5)
+    world = SimulatedWorld.from_planner_config(
+        scenario, simulator_config_for(scenario), planner_config_for(scenario), 5
+    )
     command = (0.0, 0.0)
     assert len(odom) == 41 and len(commands) == 10
     for k in range(len(odom)):

@@ -40,15 +40,14 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from dra_mppi_ros.configuration import ConfigError, Field, Schema
-from dra_mppi_ros.dynamics import UnicycleLimits, UnicycleModel
 from dra_mppi_ros.msg import AgentArray
 from dra_mppi_ros.ros import conversions, markers
 from dra_mppi_ros.ros.params import node_parameters, package_config_file, run_node, use_sim_time
 from dra_mppi_ros.simulation.closed_loop import planner_config_for, simulator_config_for
-from dra_mppi_ros.simulation.crowd import Crowd
-from dra_mppi_ros.simulation.perception import Perception, SimulatedDetector
+from dra_mppi_ros.simulation.perception import Perception
 from dra_mppi_ros.simulation.scenario import Scenario
-from dra_mppi_ros.types import STATE_PSI, STATE_V, AgentSnapshot, AgentState
+from dra_mppi_ros.simulation.world import SimulatedWorld
+from dra_mppi_ros.types import AgentSnapshot, AgentState
 
 SIMULATOR_NODE_SCHEMA = Schema(
     {
@@ -74,67 +73,6 @@ SIMULATOR_NODE_SCHEMA = Schema(
         "publish_markers": Field("bool", True, "publish /simulator/markers (robot, pedestrians) when someone listens"),
     }
 )
-
-
-class SimulatedWorld:
-    """Crowd, detector and robot of one run, built and stepped exactly as :func:`run_episode` does.
-
-    ``state`` [5] ``[x, y, psi, v, omega]``; :meth:`observe` gives the ground truth and detections at
-    step ``k``; :meth:`check` updates the collision record; :meth:`advance` steps the crowd (feeling the
-    robot) and the robot (following ``command`` (v, omega) within its limits) by one ``dt``.
-    """
-
-    def __init__(self, scenario: Scenario, sim_config: Dict[str, Any], planner_config: Dict[str, Any], seed: int):
-        import torch
-
-        self.scenario = scenario
-        self.dt = scenario.sim_dt
-        crowd_seed, detector_seed = np.random.SeedSequence(seed).spawn(2)
-        torch.manual_seed(seed)
-        self.crowd = Crowd.from_scenario(scenario, sim_config, np.random.default_rng(crowd_seed))
-        perception = scenario.data["perception"]
-        self.labelled = bool(perception["labelled"])
-        self.detector = SimulatedDetector(perception["detection_noise_std"], self.labelled,
-                                          np.random.default_rng(detector_seed))
-        robot = dict(planner_config["robot"])
-        robot.pop("radius", None)
-        self.model = UnicycleModel(UnicycleLimits.from_config(robot))
-        start = scenario.start
-        self.state = np.array([start[0], start[1], start[2], 0.0, 0.0])
-        self.hit_distance = scenario.collision_distance
-        self.collided_ids: List[int] = []
-        self.first_collision: Optional[Tuple[float, int]] = None
-        self.min_clearance = math.inf
-
-    def observe(self, t: float):
-        """Ground truth (AgentSnapshot at ``t``) and the detector's frame of it."""
-        truth = self.crowd.snapshot()
-        truth.stamp = t
-        return truth, self.detector.detect(truth)
-
-    def check(self, t: float) -> List[int]:
-        """Ids of pedestrians hit at ``t`` for the first time (the run's collision record is updated)."""
-        if not self.crowd.count:
-            return []
-        distances = np.linalg.norm(self.crowd.positions - self.state[:2], axis=1)
-        self.min_clearance = min(self.min_clearance, float(distances.min()) - self.hit_distance)
-        hits = distances < self.hit_distance
-        if not hits.any():
-            return []
-        if self.first_collision is None:
-            self.first_collision = (t, int(self.crowd.ids[int(np.argmin(distances))]))
-        new = [int(pid) for pid in self.crowd.ids[hits].tolist() if int(pid) not in self.collided_ids]
-        self.collided_ids.extend(new)
-        return new
-
-    def goal_reached(self) -> bool:
-        return bool(self.scenario.goal_reached(self.state[:2]))
-
-    def advance(self, command: Tuple[float, float]) -> None:
-        state = self.state
-        velocity = state[STATE_V] * np.array([math.cos(state[STATE_PSI]), math.sin(state[STATE_PSI])])
-        self.crowd.step(state[:2].copy(), velocity)
-        self.state = self.model.track_velocity_command(state, command[0], command[1], self.dt)
 
 
 def parse_wait_for(entries: List[str]) -> List[Tuple[str, int]]:
@@ -166,7 +104,7 @@ class SimulatorNode:
         perception = Perception(scenario.data["perception"],
                                 _load(params["tracker_config"]), _load(params["predictor_config"]))
         self.wait_for = parse_wait_for(params["wait_for"])
-        self.world = SimulatedWorld(scenario, sim_config, plan_config, self.seed)
+        self.world = SimulatedWorld.from_planner_config(scenario, sim_config, plan_config, self.seed)
         self.scenario = scenario
         estimator = plan_config["estimator"] if plan_config["planner"] == "dra_mppi" else ""
         self.recorded = Scenario(dict(scenario.data, simulator=sim_config)).with_run(

@@ -31,18 +31,18 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Dict, List, Mapping, Optional, Union
 
 import numpy as np
-import torch
 
 from dra_mppi_ros.configuration import ConfigError, load_yaml
 from dra_mppi_ros.planning import make_planner, merge_config, validate_planner_config
 from dra_mppi_ros.recording import RunRecorder
 from dra_mppi_ros.recording.writer import STATUS_CODES
 from dra_mppi_ros.simulation.config_files import config_path
-from dra_mppi_ros.simulation.crowd import Crowd, steps_per_period
-from dra_mppi_ros.simulation.perception import Perception, SimulatedDetector
+from dra_mppi_ros.simulation.crowd import steps_per_period
+from dra_mppi_ros.simulation.perception import Perception
 from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.simulation.social_force import SIMULATOR_SCHEMA
-from dra_mppi_ros.types import STATE_PSI, STATE_V, AgentSnapshot
+from dra_mppi_ros.simulation.world import SimulatedWorld
+from dra_mppi_ros.types import AgentSnapshot
 
 #: Episode outcomes; ``failed``: the run raised (set by the runner).
 OUTCOMES = ("success", "collision", "timeout", "failed")
@@ -185,13 +185,8 @@ def run_episode(
     plan_config = planner_config_for(scenario, planner_config, planner, estimator)
     perception = Perception(scenario.data["perception"], load_config(tracker_config, "tracker.yaml"),
                             load_config(predictor_config, "predictor.yaml"))
-    crowd_seed, detector_seed = np.random.SeedSequence(seed).spawn(2)
-    torch.manual_seed(seed)
-    crowd = Crowd.from_scenario(scenario, sim_config, np.random.default_rng(crowd_seed))
-    detector = SimulatedDetector(scenario.data["perception"]["detection_noise_std"],
-                                 scenario.data["perception"]["labelled"], np.random.default_rng(detector_seed))
+    world = SimulatedWorld.from_planner_config(scenario, sim_config, plan_config, seed)
     mppi = make_planner(plan_config)
-    robot_model = mppi.model
     name = scenario.data["name"]
     outcome = EpisodeOutcome(scenario=name, planner=mppi.name, seed=seed, index=index, estimator=mppi.estimator_name,
                              bag_path=os.fspath(bag_path) if bag_path else "")
@@ -205,10 +200,8 @@ def run_episode(
     dt = scenario.sim_dt
     control_every = steps_per_period(scenario.control_dt, dt, "control_rate")
     last_step = int(math.ceil(scenario.data["timeout"] / dt - 1e-9))
-    hit_distance = scenario.collision_distance
     stop_on_collision = scenario.data["stop_on_collision"]
 
-    state = np.array([scenario.start[0], scenario.start[1], scenario.start[2], 0.0, 0.0])
     command = (0.0, 0.0)
     compute_times = []
     recorder = RunRecorder(os.fspath(bag_path)) if bag_path else _NoRecorder()
@@ -216,31 +209,18 @@ def run_episode(
         recorder.scenario(0.0, recorded.to_yaml())
         for k in range(last_step + 1):
             t = round(k * dt, 9)  # the nanosecond grid of the recorded stamps
-            truth = crowd.snapshot()
-            truth.stamp = t
-            detections = detector.detect(truth)
+            truth, detections = world.observe(t)
             tracked = perception.update(detections, truth)
-            recorder.odom(t, state, frame)
+            recorder.odom(t, world.state, frame)
             recorder.agents("/pedestrians/ground_truth", truth)
             recorder.detections(t, detections.positions, frame)
             recorder.agents("/pedestrians/tracked", AgentSnapshot(t, tracked.agents, tracked.frame_id))
             outcome.sim_steps = k + 1
             outcome.duration = t
-            if crowd.count:
-                distances = np.linalg.norm(crowd.positions - state[:2], axis=1)
-                outcome.min_clearance = min(outcome.min_clearance, float(distances.min()) - hit_distance)
-                hits = distances < hit_distance
-                if hits.any():
-                    if not outcome.collided:
-                        outcome.collided = True
-                        outcome.first_collision_time = t
-                        outcome.first_collision_id = int(crowd.ids[int(np.argmin(distances))])
-                    for pid in crowd.ids[hits].tolist():
-                        if pid not in outcome.collided_ids:
-                            outcome.collided_ids.append(int(pid))
-                    if stop_on_collision:
-                        break
-            if bool(scenario.goal_reached(state[:2])):
+            world.check(t)
+            if world.collided and stop_on_collision:
+                break
+            if world.goal_reached():
                 outcome.reached_goal = True
                 outcome.goal_time = t
                 break
@@ -248,7 +228,7 @@ def run_episode(
                 break
             if k % control_every == 0:
                 prediction = perception.predict()
-                result = mppi.plan(state, prediction, t)
+                result = mppi.plan(world.state, prediction, t)
                 command = (float(result.command[0]), float(result.command[1]))
                 compute_times.append(result.diagnostics.compute_time)
                 outcome.planner_steps += 1
@@ -256,11 +236,14 @@ def run_episode(
                 recorder.cmd_vel(t, command[0], command[1])
                 recorder.status(t, status_fields(result, t, record_compute_time), frame)
                 recorder.plan(t, result.states, frame)
-            velocity = state[STATE_V] * np.array([math.cos(state[STATE_PSI]), math.sin(state[STATE_PSI])])
-            crowd.step(state[:2].copy(), velocity)
-            state = robot_model.track_velocity_command(state, command[0], command[1], dt)
+            world.advance(command)
     finally:
         recorder.close()
+    outcome.min_clearance = world.min_clearance
+    outcome.collided_ids = list(world.collided_ids)
+    if world.first_collision is not None:
+        outcome.collided = True
+        outcome.first_collision_time, outcome.first_collision_id = world.first_collision
     if outcome.collided:
         outcome.outcome = "collision"
     elif outcome.reached_goal:
