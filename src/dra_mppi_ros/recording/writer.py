@@ -177,17 +177,19 @@ class RunRecorder:
         self.store = self.msgs.store
         self._writer = Writer(self.path)
         self._writer.open()
-        self._connections: Dict[str, Any] = {}
+        self._connections: Dict[str, Any] = {}  # topic -> (connection, rosbags type name)
         for topic in topics:
             spec = TOPICS[topic]
             latched = spec.rate is None
-            self._connections[topic] = self._writer.add_connection(
-                topic, rosbags_type(spec.msgtype), typestore=self.store, latching=1 if latched else 0
-            )
+            typename = rosbags_type(spec.msgtype)
+            conn = self._writer.add_connection(topic, typename, typestore=self.store, latching=1 if latched else 0)
+            self._connections[topic] = (conn, typename)
 
     def write(self, topic: str, t: float, message) -> None:
-        conn = self._connections[topic]
-        self._writer.write(conn, to_nanoseconds(t), self.store.serialize_ros1(message, conn.msgtype))
+        # Serialise by our own type name: rosbags < 0.10 (Noetic's Python 3.8) names ROS 1 connections
+        # "pkg/Name", which its type store does not know.
+        conn, typename = self._connections[topic]
+        self._writer.write(conn, to_nanoseconds(t), self.store.serialize_ros1(message, typename))
 
     # Convenience wrappers, one per contract topic ------------------------------------------------
     def scenario(self, t: float, yaml_text: str) -> None:
