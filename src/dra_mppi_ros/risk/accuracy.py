@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from dra_mppi_ros.risk import METHODS, make_estimator
-from dra_mppi_ros.risk.scenes import crowd_scene
+from dra_mppi_ros.risk.scenes import crowd_scene, parse_methods
 
 #: Scene kinds of the report: name → (modes, anisotropic).
 SCENE_KINDS = {"unimodal": (1, False), "unimodal_anisotropic": (1, True), "4_modes_anisotropic": (4, True)}
@@ -89,10 +89,8 @@ def compare(methods: Sequence[str], scenes: int, seed: int, threshold: float = 0
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
-    methods = [m for m in args.methods.split(",") if m]
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown:
-        print("unknown method(s): %s; choose from %s" % (", ".join(unknown), ", ".join(METHODS)), file=sys.stderr)
+    methods = parse_methods(args.methods)
+    if methods is None:
         return 2
     if args.scenes < 1:
         print("--scenes must be at least 1", file=sys.stderr)

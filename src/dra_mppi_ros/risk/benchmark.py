@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from typing import Optional, Sequence
 
@@ -18,7 +17,7 @@ import numpy as np
 import torch
 
 from dra_mppi_ros.risk import METHODS, make_estimator
-from dra_mppi_ros.risk.scenes import crowd_scene
+from dra_mppi_ros.risk.scenes import crowd_scene, parse_methods
 
 #: (agents, modes) of the benchmark scenes.
 SCENES = ((4, 1), (8, 1), (12, 1), (8, 4))
@@ -41,10 +40,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
-    methods = [m for m in args.methods.split(",") if m]
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown:
-        print("unknown method(s): %s; choose from %s" % (", ".join(unknown), ", ".join(METHODS)), file=sys.stderr)
+    methods = parse_methods(args.methods)
+    if methods is None:
         return 2
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)

@@ -10,7 +10,9 @@ scenes turn each mode's velocity (straight, ±30°, stop) with Dirichlet weights
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
+from typing import List, Optional
 
 import numpy as np
 
@@ -98,3 +100,15 @@ def crowd_scene(rng: np.random.Generator, agents: int = 8, modes: int = 1, aniso
     else:
         weights = np.ones((agents, 1))
     return CrowdScene(positions, means, covariances, weights, np.full(agents, radius), dt)
+
+
+def parse_methods(text: str) -> Optional[List[str]]:
+    """Comma-separated estimator names for the risk scripts; None (after saying why on stderr) if any is unknown."""
+    from dra_mppi_ros.risk import METHODS
+
+    methods = [m for m in text.split(",") if m]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        print("unknown method(s): %s; choose from %s" % (", ".join(unknown), ", ".join(METHODS)), file=sys.stderr)
+        return None
+    return methods
