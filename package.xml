@@ -31,9 +31,8 @@
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-yaml</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-tqdm</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-matplotlib</exec_depend>
-  <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-pytorch-pip</exec_depend>
-  <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-filterpy-pip</exec_depend>
-  <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-rosbags-pip</exec_depend>
+  <!-- torch, filterpy, rosbags and numba come from pip (requirements.txt / requirements-noetic.txt):
+       rosdep keys for them are not part of every rosdistro, and an unknown key stops rosdep install. -->
 
   <test_depend>rostest</test_depend>
   <test_depend condition="$ROS_PYTHON_VERSION == 3">python3-pytest</test_depend>
