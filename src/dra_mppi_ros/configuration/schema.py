@@ -8,11 +8,10 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Dict, Mapping, Optional, Sequence, Tuple, Union
 
-import yaml
+from dra_mppi_ros.configuration.errors import ConfigError
+from dra_mppi_ros.configuration.yaml_io import parse_yaml_mapping
 
-
-class ConfigError(ValueError):
-    """A configuration value or key is invalid. The message names the file (if any) and the key."""
+__all__ = ["ConfigError", "Field", "Schema", "load_yaml", "load_validated"]
 
 
 _MISSING = object()
@@ -23,7 +22,8 @@ class Field:
     """One scalar or list parameter.
 
     ``kind`` is one of ``float``, ``int``, ``bool``, ``str``, ``list`` (``item`` gives the element
-    kind, ``length`` an exact length), ``dict`` (free-form mapping) or ``any``.
+    kind, ``length`` an exact length), ``dict`` (free-form mapping) or ``any``. ``minimum`` is
+    inclusive unless ``exclusive_minimum`` (then the value must be above it).
     """
 
     kind: str
@@ -35,6 +35,7 @@ class Field:
     item: Optional[str] = None
     length: Optional[int] = None
     nullable: bool = False
+    exclusive_minimum: bool = False
 
     @property
     def required(self) -> bool:
@@ -48,10 +49,13 @@ class Field:
                 raise ConfigError("%s: expected a list, got %r" % (key, value))
             if self.length is not None and len(value) != self.length:
                 raise ConfigError("%s: expected %d items, got %d" % (key, self.length, len(value)))
-            item = Field(self.item or "any", minimum=self.minimum, maximum=self.maximum)
+            item = Field(self.item or "any", minimum=self.minimum, maximum=self.maximum,
+                         exclusive_minimum=self.exclusive_minimum)
             return [item.check(v, "%s[%d]" % (key, i)) for i, v in enumerate(value)]
         value = _coerce(self.kind, value, key)
         if self.kind in ("float", "int"):
+            if self.minimum is not None and self.exclusive_minimum and value <= self.minimum:
+                raise ConfigError("%s: %r must be above %r" % (key, value, self.minimum))
             if self.minimum is not None and value < self.minimum:
                 raise ConfigError("%s: %r is below the minimum %r" % (key, value, self.minimum))
             if self.maximum is not None and value > self.maximum:
@@ -162,20 +166,16 @@ def _join(where: str, key: Any) -> str:
 
 
 def load_yaml(path: Union[str, os.PathLike]) -> Dict[str, Any]:
-    """Read a YAML mapping; errors name the file."""
+    """Read a YAML mapping; errors (unreadable file, invalid YAML, a duplicate key, not a mapping)
+    name the file, and the key and line where there is one."""
     path = os.fspath(path)
     try:
         with open(path) as stream:
-            data = yaml.safe_load(stream)
+            return parse_yaml_mapping(stream, source=path)
     except OSError as exc:
         raise ConfigError("%s: cannot read config: %s" % (path, exc.strerror or exc)) from None
-    except yaml.YAMLError as exc:
-        raise ConfigError("%s: invalid YAML: %s" % (path, exc)) from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError("%s: expected a mapping at the top level, got %s" % (path, type(data).__name__))
-    return data
+    except UnicodeDecodeError as exc:
+        raise ConfigError("%s: not a UTF-8 text file: %s" % (path, exc)) from None
 
 
 def load_validated(path: Union[str, os.PathLike], schema: Schema, where: str = "") -> Dict[str, Any]:
