@@ -4,6 +4,11 @@ A scenario is a YAML file (``config/scenarios/*.yaml``) validated by :data:`SCEN
 recorded run stores the validated scenario (plus run fields: planner, seed, run index) as YAML on
 ``/scenario``, so a bag is self-describing: the scorer rebuilds a :class:`Scenario` from it and uses
 :meth:`Scenario.goal_reached` and :meth:`Scenario.collision_distance` exactly as the simulator does.
+
+Beyond the schema, :meth:`Scenario.from_dict` checks what the keys mean together: the corridor's bounds
+are ordered, the robot's start and goal lie in the corridor, the spawn layout is valid and the corridor
+holds ``pedestrians.count`` pedestrians (:meth:`SpawnLayout.capacity`). Errors name the scenario's own
+keys (``corridor.y_min``, ``pedestrians.count``) and the file or topic.
 """
 
 from __future__ import annotations
@@ -16,7 +21,9 @@ from typing import Any, Dict, Optional, Union
 import numpy as np
 import yaml
 
-from dra_mppi_ros.configuration import ConfigError, Field, Schema, load_yaml
+from dra_mppi_ros.configuration import ConfigError, Field, Schema, load_yaml, parse_yaml
+from dra_mppi_ros.simulation.corridor import Corridor
+from dra_mppi_ros.simulation.spawn import SpawnLayout
 
 ROBOT_SCHEMA = Schema(
     {
@@ -80,7 +87,8 @@ SCENARIO_SCHEMA = Schema(
         "name": Field("str", "corridor", "scenario name"),
         "description": Field("str", "", "free text"),
         "seed": Field("int", 0, "base random seed; run i uses seed + i", minimum=0),
-        "timeout": Field("float", 60.0, "run ends unsuccessfully after this (s)", minimum=0.0),
+        "timeout": Field("float", 60.0, "run ends unsuccessfully after this (s)", minimum=0.0,
+                         exclusive_minimum=True),
         "sim_rate": Field("float", 20.0, "simulator rate (Hz), paper: 20", minimum=1.0),
         "control_rate": Field("float", 5.0, "planner rate (Hz), paper: 5", minimum=0.1),
         "stop_on_collision": Field("bool", False, "end the run at the first collision"),
@@ -96,6 +104,29 @@ SCENARIO_SCHEMA = Schema(
 )
 
 
+def check_consistency(values: Dict[str, Any]) -> None:
+    """Checks across keys of a schema-validated scenario; a :class:`ConfigError` names the user's key."""
+    c = values["corridor"]
+    for low, high in (("x_min", "x_max"), ("y_min", "y_max")):
+        if not c[low] < c[high]:
+            raise ConfigError("corridor.%s: %r must be below corridor.%s %r" % (low, c[low], high, c[high]))
+    robot = values["robot"]
+    for key in ("start", "goal"):
+        for axis, value in zip("xy", robot[key][:2]):
+            low, high = c[axis + "_min"], c[axis + "_max"]
+            if not low <= value <= high:
+                raise ConfigError(
+                    "robot.%s: %s = %r is outside the corridor (corridor.%s_min %r, corridor.%s_max %r)"
+                    % (key, axis, value, axis, low, axis, high)
+                )
+    corridor = Corridor(c["x_min"], c["x_max"], c["y_min"], c["y_max"])
+    peds = values["pedestrians"]
+    layout = SpawnLayout.from_config(peds["spawn"], corridor, (robot["start"][0], robot["start"][1]))
+    capacity = layout.capacity()
+    if capacity is not None and peds["count"] > capacity:
+        raise ConfigError("pedestrians.count: %d %s" % (peds["count"], layout.capacity_text(capacity)))
+
+
 @dataclass
 class Scenario:
     """A validated scenario. ``data`` is the full validated mapping (what goes on ``/scenario``)."""
@@ -104,7 +135,15 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: Optional[Dict[str, Any]], source: str = "") -> Scenario:
-        return cls(SCENARIO_SCHEMA.validate(data or {}, source=source))
+        """Validate ``data`` (see the module docstring); ``source`` (file or topic) prefixes every error."""
+        values = SCENARIO_SCHEMA.validate(data or {}, source=source)
+        try:
+            check_consistency(values)
+        except ConfigError as exc:
+            if source:
+                raise ConfigError("%s: %s" % (source, exc)) from None
+            raise
+        return cls(values)
 
     @classmethod
     def from_yaml(cls, path: Union[str, os.PathLike]) -> Scenario:
@@ -112,10 +151,9 @@ class Scenario:
 
     @classmethod
     def from_yaml_text(cls, text: str, source: str = "/scenario") -> Scenario:
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ConfigError("%s: invalid YAML: %s" % (source, exc)) from None
+        """A scenario from YAML text (``/scenario``): invalid YAML, a duplicate key or anything but a
+        mapping raise :class:`ConfigError` naming ``source``."""
+        data = parse_yaml(text, source=source)
         if not isinstance(data, dict):
             raise ConfigError("%s: expected a YAML mapping" % source)
         return cls.from_dict(data, source=source)

@@ -6,12 +6,21 @@ the others walk towards the robot (-x) and start farther down the corridor, so t
 head-on. Every pedestrian's goal is the opposite end of the corridor, in its own lane (the spawn y).
 A pedestrian who reaches its goal re-enters at its own end as a new person (new id, new lane and
 preferred speed), so the number of pedestrians, hence the density, stays constant for the whole run
-(``respawn: false`` removes arrivals instead). Positions are drawn by rejection sampling with a
-minimum separation (the last draw is kept when a crowded layout leaves no free spot).
+(``respawn: false`` removes arrivals instead).
+
+Initial positions are drawn by rejection sampling: at least ``min_separation`` from each other and
+``robot_clearance`` from the robot's start. How many pedestrians fit is bounded by a square lattice
+of spacing ``min_separation`` over the spawn areas (:meth:`SpawnLayout.capacity`): a scenario asking
+for more is rejected when it is loaded, and when rejection sampling finds no free spot for a crowd
+within that bound, the whole crowd is placed on free lattice points instead, so every count the
+bound allows really spawns with the separation kept. A re-entering pedestrian keeps the last draw
+when its end of the corridor is crowded.
 """
 
 from __future__ import annotations
 
+import logging
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional, Tuple
 
@@ -19,6 +28,11 @@ import numpy as np
 
 from dra_mppi_ros.configuration import ConfigError, Field, Schema
 from dra_mppi_ros.simulation.corridor import Corridor
+
+LOGGER = logging.getLogger(__name__)
+
+#: Tolerance (in lattice steps) when counting lattice points within a closed interval.
+_LATTICE_EPS = 1e-9
 
 SPAWN_SCHEMA = Schema(
     {
@@ -71,17 +85,23 @@ class SpawnLayout:
 
     @classmethod
     def from_config(cls, config: Optional[Mapping[str, Any]], corridor: Corridor,
-                    robot_start: Tuple[float, float] = (0.0, 0.0), source: str = "pedestrians.spawn") -> SpawnLayout:
-        values = SPAWN_SCHEMA.validate(dict(config or {}), source=source)
+                    robot_start: Tuple[float, float] = (0.0, 0.0), where: str = "pedestrians.spawn",
+                    source: str = "") -> SpawnLayout:
+        """Validate ``config`` (the scenario's ``pedestrians.spawn``); errors name ``where``.key and
+        the file ``source`` when given."""
+        prefix = (source + ": ") if source else ""
+        if config is not None and not isinstance(config, Mapping):
+            raise ConfigError("%s%s: expected a mapping, got %r" % (prefix, where, config))
+        values = SPAWN_SCHEMA.validate(dict(config or {}), where=where, source=source)
         for key in ("forward_x", "backward_x"):
             lo, hi = values[key]
             if lo > hi:
-                raise ConfigError("%s: %s: lower bound %r above upper bound %r" % (source, key, lo, hi))
+                raise ConfigError("%s%s.%s: lower bound %r above upper bound %r" % (prefix, where, key, lo, hi))
             values[key] = (lo, hi)
         if 2.0 * values["wall_clearance"] >= corridor.width:
             raise ConfigError(
-                "%s: wall_clearance %r leaves no room in a %r m wide corridor"
-                % (source, values["wall_clearance"], corridor.width)
+                "%s%s.wall_clearance: %r leaves no room in a %r m wide corridor (corridor.y_min %r, corridor.y_max %r)"
+                % (prefix, where, values["wall_clearance"], corridor.width, corridor.y_min, corridor.y_max)
             )
         return cls(corridor=corridor, robot_start=(float(robot_start[0]), float(robot_start[1])), **values)
 
@@ -89,16 +109,27 @@ class SpawnLayout:
     def lane_range(self) -> Tuple[float, float]:
         return self.corridor.y_min + self.wall_clearance, self.corridor.y_max - self.wall_clearance
 
+    def split(self, count: int) -> Tuple[int, int]:
+        """``(walking +x, walking -x)`` in a crowd of ``count``: ``round(count * forward_fraction)`` walk +x."""
+        n_forward = int(round(count * self.forward_fraction))
+        return n_forward, count - n_forward
+
     def initial(self, count: int, rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray]:
         """``(positions [count, 2], directions [count])`` of the initial crowd; direction +1 walks +x.
 
-        The first ``round(count * forward_fraction)`` pedestrians walk +x, the others -x.
+        The first ``round(count * forward_fraction)`` pedestrians walk +x, the others -x. Raises
+        :class:`ConfigError` when ``count`` exceeds :meth:`capacity` (a validated scenario never does).
         """
-        n_forward = int(round(count * self.forward_fraction))
+        count = int(count)
+        capacity = self.capacity()
+        if capacity is not None and count > capacity:
+            raise ConfigError("pedestrians.count: %d %s" % (count, self.capacity_text(capacity)))
+        n_forward, _ = self.split(count)
         directions = np.where(np.arange(count) < n_forward, 1.0, -1.0)
         positions = np.zeros((count, 2))
         robot = np.asarray(self.robot_start, dtype=float)
         y_lo, y_hi = self.lane_range()
+        crowded = False
         for i in range(count):
             x_lo, x_hi = self.forward_x if directions[i] > 0 else self.backward_x
             for _ in range(self.max_tries):
@@ -108,8 +139,134 @@ class SpawnLayout:
                 if i and np.min(np.linalg.norm(positions[:i] - candidate, axis=1)) < self.min_separation:
                     continue
                 break
+            else:
+                crowded = True
+                if self.min_separation <= 0.0:  # only the robot's clearance can reject: its farthest corner
+                    candidate = self._farthest_corner(x_lo, x_hi)
             positions[i] = candidate
+        if crowded and self.min_separation > 0.0:
+            LOGGER.warning(
+                "spawn: no free spot found by %d random draws for one of %d pedestrians; the crowd is placed on "
+                "free points of a %.3g m lattice instead", self.max_tries, count, self.min_separation,
+            )
+            positions = self._lattice_layout(n_forward, count - n_forward, rng)
         return positions, directions
+
+    # ---- how many pedestrians fit --------------------------------------------------------------
+    def capacity(self) -> Optional[int]:
+        """The largest crowd :meth:`initial` places with every separation kept (None: no limit).
+
+        The +x walkers need points of the ``forward_x`` area, the -x walkers points of the
+        ``backward_x`` area (the two may overlap), where the points are those of a square lattice of
+        spacing ``min_separation`` over the lanes (``wall_clearance`` from the walls) that keep
+        ``robot_clearance`` from the robot's start.
+        """
+        forward, backward, either = self._lattice_counts()
+        fraction = self.forward_fraction
+        high = either
+        if math.isfinite(forward) and fraction > 0.0:
+            high = min(high, (forward + 1.0) / fraction + 1.0)
+        if math.isfinite(backward) and fraction < 1.0:
+            high = min(high, (backward + 1.0) / (1.0 - fraction) + 1.0)
+        if not math.isfinite(high):
+            return None
+
+        def fits(count: int) -> bool:
+            n_forward, n_backward = self.split(count)
+            return n_forward <= forward and n_backward <= backward and count <= either
+
+        # The split grows by at most one walker per direction per added pedestrian: ``fits`` is monotone.
+        low, high = 0, int(high)
+        while low < high:
+            middle = (low + high + 1) // 2
+            if fits(middle):
+                low = middle
+            else:
+                high = middle - 1
+        return low
+
+    def capacity_text(self, capacity: int) -> str:
+        """Why no more than ``capacity`` pedestrians fit, in the scenario's own keys."""
+        return (
+            "pedestrians do not fit the spawn areas; at most %d do: spawn centres pedestrians.spawn.min_separation "
+            "%g m apart, wall_clearance %g m from the walls (corridor.y_min %g, corridor.y_max %g), robot_clearance "
+            "%g m from robot.start, a fraction forward_fraction %g walking +x within forward_x [%g, %g], the others "
+            "within backward_x [%g, %g]"
+            % (capacity, self.min_separation, self.wall_clearance, self.corridor.y_min, self.corridor.y_max,
+               self.robot_clearance, self.forward_fraction, self.forward_x[0], self.forward_x[1],
+               self.backward_x[0], self.backward_x[1])
+        )
+
+    def _clear_of_robot(self, x: float, y: np.ndarray) -> np.ndarray:
+        return np.hypot(x - self.robot_start[0], y - self.robot_start[1]) >= self.robot_clearance
+
+    def _farthest_corner(self, x_lo: float, x_hi: float) -> np.ndarray:
+        y_lo, y_hi = self.lane_range()
+        corners = np.array([[x_lo, y_lo], [x_lo, y_hi], [x_hi, y_lo], [x_hi, y_hi]])
+        return corners[int(np.argmax(np.linalg.norm(corners - np.asarray(self.robot_start), axis=1)))]
+
+    def _lattice(self):
+        """``(x0, step, rows y [R], forward column range, backward column range)``: column i at x0 + i step."""
+        step = self.min_separation
+        x0 = min(self.forward_x[0], self.backward_x[0])
+        y_lo, y_hi = self.lane_range()
+        rows = np.minimum(y_lo + step * np.arange(int(math.floor((y_hi - y_lo) / step + _LATTICE_EPS)) + 1), y_hi)
+
+        def columns(lo: float, hi: float) -> Tuple[int, int]:
+            return (int(math.ceil((lo - x0) / step - _LATTICE_EPS)), int(math.floor((hi - x0) / step + _LATTICE_EPS)))
+
+        return x0, step, rows, columns(*self.forward_x), columns(*self.backward_x)
+
+    def _lattice_counts(self) -> Tuple[float, float, float]:
+        """Lattice points (see :meth:`capacity`) for +x walkers, for -x walkers, for either (inf: unlimited)."""
+        if self.min_separation <= 0.0:  # any number fits wherever a spot keeps the robot's clearance
+            def free(x_range: Tuple[float, float]) -> float:
+                corner = self._farthest_corner(*x_range)
+                clear = np.linalg.norm(corner - np.asarray(self.robot_start)) >= self.robot_clearance
+                return math.inf if clear else 0.0
+
+            forward, backward = free(self.forward_x), free(self.backward_x)
+            return forward, backward, max(forward, backward)
+        x0, step, rows, forward, backward = self._lattice()
+        near_lo = int(math.ceil((self.robot_start[0] - self.robot_clearance - x0) / step - _LATTICE_EPS))
+        near_hi = int(math.floor((self.robot_start[0] + self.robot_clearance - x0) / step + _LATTICE_EPS))
+
+        def points(first: int, last: int) -> float:
+            if last < first:
+                return 0.0
+            total = (last - first + 1) * rows.size
+            for i in range(max(first, near_lo), min(last, near_hi) + 1):
+                total -= int(np.count_nonzero(~self._clear_of_robot(x0 + i * step, rows)))
+            return float(total)
+
+        n_forward, n_backward = points(*forward), points(*backward)
+        shared = points(max(forward[0], backward[0]), min(forward[1], backward[1]))
+        return n_forward, n_backward, n_forward + n_backward - shared
+
+    def _lattice_layout(self, n_forward: int, n_backward: int, rng: np.random.Generator) -> np.ndarray:
+        """Positions [n_forward + n_backward, 2] on distinct free lattice points: +x walkers first."""
+        x0, step, rows, forward, backward = self._lattice()
+        xs, ys, in_forward, in_backward = [], [], [], []
+        for i in range(min(forward[0], backward[0]), max(forward[1], backward[1]) + 1):
+            keep = self._clear_of_robot(x0 + i * step, rows)
+            xs.append(np.full(int(np.count_nonzero(keep)), x0 + i * step))
+            ys.append(rows[keep])
+            in_forward.append(np.full(xs[-1].size, forward[0] <= i <= forward[1]))
+            in_backward.append(np.full(xs[-1].size, backward[0] <= i <= backward[1]))
+        points = np.stack((np.concatenate(xs), np.concatenate(ys)), axis=1)
+        in_forward, in_backward = np.concatenate(in_forward), np.concatenate(in_backward)
+        # +x walkers take the points only they may use first, then shared ones; -x walkers the rest of theirs.
+        forward_only = rng.permutation(np.flatnonzero(in_forward & ~in_backward))
+        shared = rng.permutation(np.flatnonzero(in_forward & in_backward))
+        backward_only = np.flatnonzero(~in_forward & in_backward)
+        chosen_forward = np.concatenate((forward_only, shared))[:n_forward]
+        left = np.concatenate((shared[max(0, n_forward - forward_only.size):], backward_only))
+        chosen_backward = rng.permutation(left)[:n_backward]
+        chosen = np.concatenate((chosen_forward, chosen_backward)).astype(int)
+        count = n_forward + n_backward
+        if chosen.size != count:  # capacity() rules this out
+            raise ConfigError("pedestrians.count: %d %s" % (count, self.capacity_text(self.capacity() or 0)))
+        return points[chosen]
 
     def entry_position(self, direction: float, others: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Re-entry position [2] at the walker's own end (x_min for +x walkers, x_max for -x walkers)."""
