@@ -19,7 +19,10 @@ new id when unlabelled; a fresh filter under the same label when labelled).
 Every message predicts all filters to its stamp (variable ``dt``). Bad input never breaks the tracker:
 NaN/inf positions are dropped and counted, a message not newer than the last one is ignored with a
 warning, an id twice in one message keeps its first detection and warns, an empty message ages the
-tracks; wrong shapes or types raise ``ValueError`` and leave the tracker unchanged.
+tracks; wrong shapes or types raise ``ValueError`` and leave the tracker unchanged. Warnings go to
+the Python logger of this module, throttled per tracker to one line per kind every
+:data:`WARNING_PERIOD` seconds (the next line says how many repeats were suppressed), so a bad
+detector at 20 Hz cannot flood the log.
 """
 
 from __future__ import annotations
@@ -34,11 +37,15 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from dra_mppi_ros.configuration import load_validated
+from dra_mppi_ros.logging_utils import LogThrottle
 from dra_mppi_ros.tracking import association, detections, kalman
 from dra_mppi_ros.tracking.config import TRACKER_SCHEMA, chi2_gate
 from dra_mppi_ros.types import AgentSnapshot, AgentState
 
-LOGGER = logging.getLogger("dra_mppi_ros.tracking")
+LOGGER = logging.getLogger(__name__)
+
+#: At most one warning line per kind per this many seconds (wall clock), per tracker.
+WARNING_PERIOD = 5.0
 
 LABELLED = "labelled"
 UNLABELLED = "unlabelled"
@@ -91,6 +98,8 @@ class MultiTargetTracker:
     def __init__(self, config: Optional[Mapping[str, Any]] = None) -> None:
         self.config = TRACKER_SCHEMA.validate(config, where="tracker")
         self._gate = chi2_gate(self.config["gate_probability"])
+        #: Throttle of this tracker's warnings (kept across :meth:`reset`).
+        self.warnings = LogThrottle(LOGGER, period=WARNING_PERIOD)
         self.reset()
 
     @classmethod
@@ -152,12 +161,13 @@ class MultiTargetTracker:
             raise ValueError("stamp must be a number of seconds, got %r" % (stamp,)) from None
         if not math.isfinite(stamp):
             self._counts["invalid_stamps"] += 1
-            LOGGER.warning("tracker: ignoring a message with a non-finite stamp %r", stamp)
+            self.warnings.warning("invalid_stamp", "tracker: ignoring a message with a non-finite stamp %r", stamp)
             return self.snapshot()
         if self._last_stamp is not None and stamp <= self._last_stamp:
             self._counts["out_of_order"] += 1
-            LOGGER.warning(
-                "tracker: ignoring a message stamped %.6f, not newer than the last one (%.6f)", stamp, self._last_stamp
+            self.warnings.warning(
+                "out_of_order", "tracker: ignoring a message stamped %.6f, not newer than the last one (%.6f)",
+                stamp, self._last_stamp,
             )
             return self.snapshot()
         self._mode = mode
@@ -166,11 +176,15 @@ class MultiTargetTracker:
         self._counts["detections"] += clean.positions.shape[0]
         if clean.nonfinite:
             self._counts["dropped_nonfinite"] += clean.nonfinite
-            LOGGER.warning("tracker: dropped %d detection(s) with a non-finite position", clean.nonfinite)
+            self.warnings.warning(
+                "nonfinite", "tracker: dropped %d detection(s) with a non-finite position", clean.nonfinite
+            )
         if clean.duplicates:
             self._counts["duplicates"] += clean.duplicates
-            LOGGER.warning("tracker: %d repeated id(s) in one message, kept the first detection of each",
-                           clean.duplicates)
+            self.warnings.warning(
+                "duplicates", "tracker: %d repeated id(s) in one message, kept the first detection of each",
+                clean.duplicates,
+            )
 
         self._predict(stamp)
         if mode == LABELLED:
