@@ -6,10 +6,13 @@
 
   In:  odometry (nav_msgs/Odometry) on $(arg odom), pedestrian detections on $(arg detections):
        geometry_msgs/PoseArray (labelled:=false, a people detector) or dra_mppi_ros/AgentArray with ids
-       (labelled:=true, motion capture); all in the planning frame $(arg frame_id).
+       (labelled:=true, motion capture); in any frame tf2 can transform into the planning frame $(arg frame_id).
   Out: the velocity set-point (geometry_msgs/Twist) on $(arg cmd_vel); /planner/status, /planner/plan,
        /planner/markers. The reference path is config reference.path (planner_config) or any nav_msgs/Path
        on $(arg reference_topic).
+  Inputs in another frame than $(arg frame_id) are transformed with tf2 at their stamp (or rejected, and the
+  planner brakes, when no transform exists). Every node is required (one that dies ends the launch) and
+  clears its private parameters first, so parameters left by an earlier launch are never reused.
 -->
 <launch>
   <arg name="detections" default="/pedestrians/detections" doc="topic of the detections (mocap poses)"/>
@@ -26,19 +29,23 @@
   <arg name="rviz" default="false"/>
   <arg name="output" default="screen"/>
 
-  <node pkg="dra_mppi_ros" type="tracker_node" name="tracker" output="$(arg output)">
+  <node pkg="dra_mppi_ros" type="tracker_node" name="tracker" required="true" clear_params="true"
+        output="$(arg output)">
     <remap from="/pedestrians/detections" to="$(arg detections)"/>
     <param name="config_file" value="$(arg tracker_config)"/>
     <param name="input" value="labelled" if="$(arg labelled)"/>
     <param name="input" value="unlabelled" unless="$(arg labelled)"/>
+    <param name="frame_id" value="$(arg frame_id)"/>
   </node>
 
-  <node pkg="dra_mppi_ros" type="predictor_node" name="predictor" output="$(arg output)">
+  <node pkg="dra_mppi_ros" type="predictor_node" name="predictor" required="true" clear_params="true"
+        output="$(arg output)">
     <param name="config_file" value="$(arg predictor_config)"/>
     <param name="config/name" value="$(arg predictor)"/>
   </node>
 
-  <node pkg="dra_mppi_ros" type="planner_node" name="planner" output="$(arg output)">
+  <node pkg="dra_mppi_ros" type="planner_node" name="planner" required="true" clear_params="true"
+        output="$(arg output)">
     <remap from="/odom" to="$(arg odom)"/>
     <remap from="/cmd_vel" to="$(arg cmd_vel)"/>
     <param name="config_file" value="$(arg planner_config)"/>

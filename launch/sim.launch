@@ -9,6 +9,12 @@
   real time; every node runs on that clock (the planner's 5 Hz is 5 Hz of simulated time, so
   real_time_factor < 1 gives a slow computer the same control rate). The run ends at the goal or the
   scenario's timeout; with shutdown_on_finish the simulator then exits and, being required, ends the launch.
+
+  Failures end the launch as a whole: every node is required (a node that exits on a configuration error,
+  or a recorder that cannot write its bag, stops the run instead of leaving a silent, unrecorded or
+  half-working one; scripts/demo reports such a death with a non-zero exit status), and every node clears
+  its private parameters first (clear_params), so nothing an earlier launch or rosrun left on the master
+  is reused.
 -->
 <launch>
   <arg name="scenario" default="corridor_4_unimodal" doc="name of config/scenarios/NAME.yaml"/>
@@ -29,10 +35,13 @@
   <arg name="predictor_config" default="$(find dra_mppi_ros)/config/predictor.yaml"/>
   <arg name="simulator_config" default="$(find dra_mppi_ros)/config/simulator.yaml"/>
   <arg name="output" default="log" doc="node output: log | screen"/>
+  <arg name="required" default="true"
+       doc="a tracker, predictor, planner or recorder that exits ends the launch (false: it can be restarted by hand)"/>
 
   <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 
-  <node pkg="dra_mppi_ros" type="simulator_node" name="simulator" required="true" output="$(arg output)">
+  <node pkg="dra_mppi_ros" type="simulator_node" name="simulator" required="true" clear_params="true"
+        output="$(arg output)">
     <param name="scenario_file" value="$(arg scenario_file)"/>
     <param name="config_file" value="$(arg simulator_config)"/>
     <param name="seed" value="$(arg seed)"/>
@@ -48,25 +57,28 @@
     <rosparam param="wait_for" unless="$(arg record)">["/cmd_vel", "/pedestrians/detections"]</rosparam>
   </node>
 
-  <node pkg="dra_mppi_ros" type="tracker_node" name="tracker" output="$(arg output)">
+  <node pkg="dra_mppi_ros" type="tracker_node" name="tracker" required="$(arg required)" clear_params="true"
+        output="$(arg output)">
     <param name="config_file" value="$(arg tracker_config)"/>
     <param name="use_scenario" value="true"/>
   </node>
 
-  <node pkg="dra_mppi_ros" type="predictor_node" name="predictor" output="$(arg output)">
+  <node pkg="dra_mppi_ros" type="predictor_node" name="predictor" required="$(arg required)" clear_params="true"
+        output="$(arg output)">
     <param name="config_file" value="$(arg predictor_config)"/>
     <param name="use_scenario" value="true"/>
     <param name="config/name" value="$(arg predictor)" if="$(eval predictor != '')"/>
   </node>
 
-  <node pkg="dra_mppi_ros" type="planner_node" name="planner" output="$(arg output)">
+  <node pkg="dra_mppi_ros" type="planner_node" name="planner" required="$(arg required)" clear_params="true"
+        output="$(arg output)">
     <param name="config_file" value="$(arg planner_config)"/>
     <param name="use_scenario" value="true"/>
     <param name="config/planner" value="$(arg planner)"/>
     <param name="config/estimator" value="$(arg estimator)" if="$(eval estimator != '')"/>
   </node>
 
-  <node pkg="rosbag" type="record" name="recorder" if="$(arg record)" output="$(arg output)"
+  <node pkg="rosbag" type="record" name="recorder" if="$(arg record)" required="$(arg required)" output="$(arg output)"
         args="-O $(arg bag) /scenario /odom /cmd_vel /pedestrians/ground_truth /pedestrians/detections /pedestrians/tracked /pedestrians/predictions /planner/status /planner/plan"/>
 
   <node pkg="rviz" type="rviz" name="rviz" if="$(arg rviz)" args="-d $(find dra_mppi_ros)/rviz/dra_mppi.rviz"/>

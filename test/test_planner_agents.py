@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from dra_mppi_ros.planning.agents import align_prediction, prepare_agents, valid_agent_mask
+from dra_mppi_ros.planning.agents import align_prediction, prepare_agents
 from dra_mppi_ros.types import MixturePrediction
+from dra_mppi_ros.validity import check_prediction
 
 T, DT = 20, 0.2
 
@@ -40,17 +41,22 @@ def test_alignment_interpolates_and_extrapolates_in_time():
     np.testing.assert_allclose(var[1], 0.01 * ((now + 2 * DT) / 0.4), atol=1e-12)  # interpolated
 
 
-def test_invalid_agents_are_dropped_and_far_agents_ignored():
+def test_invalid_agents_are_dropped_unsafe_ones_flagged_and_far_agents_ignored():
     pred = constant_velocity(0.0, [3.0, 0.0], [0.0, 0.0], n=4)
     pred.means[1, 0, 3, 1] = np.inf
-    pred.covariances[2, 0, 5] = np.array([[1.0, 2.0], [2.0, 1.0]])  # not positive definite
     pred.means[3] += np.array([80.0, 0.0])  # far away
-    assert valid_agent_mask(pred).tolist() == [True, False, False, True]
-    agents = prepare_agents(pred, 0.0, DT, T, [0.0, 0.0], 0.3, 13.0, 1e-6, torch.device("cpu"), torch.float32)
-    assert agents.num_agents == 1 and agents.dropped == 2 and agents.ignored == 1
-    assert agents.ids.tolist() == [0]
-    assert torch.allclose(agents.radii, torch.tensor([0.6]))
-    assert agents.means.shape == (1, 1, T, 2) and agents.covariances.shape == (1, 1, T, 2, 2)
+    checked = check_prediction(pred)
+    assert checked.safe and checked.num_dropped == 1 and checked.prediction.ids.tolist() == [0, 2, 3]
+    agents = prepare_agents(checked.prediction, 0.0, DT, T, [0.0, 0.0], 0.3, 13.0, 1e-6, torch.device("cpu"),
+                            torch.float32, dropped=checked.num_dropped)
+    assert agents.num_agents == 2 and agents.dropped == 1 and agents.ignored == 1
+    assert agents.ids.tolist() == [0, 2]
+    assert torch.allclose(agents.radii, torch.tensor([0.6, 0.6]))
+    assert agents.means.shape == (2, 1, T, 2) and agents.covariances.shape == (2, 1, T, 2, 2)
+    pred.covariances[2, 0, 5] = np.array([[1.0, 2.0], [2.0, 1.0]])  # clearly not positive semi-definite
+    checked = check_prediction(pred)
+    assert not checked.safe and "agent 2 covariance not positive semi-definite (mode 0, step 5" in checked.summary(
+        "unsafe")
 
 
 def test_weights_are_normalised_and_padding_modes_ignored():

@@ -137,20 +137,32 @@ def test_empty_prediction_and_bad_predictions(conv):
 
     msg = conv.prediction_array(_mixture())
     msg.predictions[0].means = msg.predictions[0].means[:-2]
-    with pytest.raises(conv.MessageError, match="Prediction id 3: 3 modes x 20 steps need 120 means"):
-        conv.prediction_array_to_mixture(msg)
-    msg = conv.prediction_array(_mixture())
-    msg.predictions[1].weights = [0.5, 0.2, 0.1]
-    with pytest.raises(conv.MessageError, match="id 11: weights must be >= 0 and sum to 1"):
-        conv.prediction_array_to_mixture(msg)
-    msg = conv.prediction_array(_mixture())
-    msg.predictions[1].covariances = [float("nan")] + list(msg.predictions[1].covariances[1:])
-    with pytest.raises(conv.MessageError, match="id 11 covariances: non-finite"):
+    with pytest.raises(conv.MessageError, match="agent 3 means: 3 modes x 20 steps need 120 values, got 118"):
         conv.prediction_array_to_mixture(msg)
     msg = conv.prediction_array(_mixture())
     msg.predictions[1].dt = 0.1
-    with pytest.raises(conv.MessageError, match="differ from the first"):
+    with pytest.raises(conv.MessageError, match="agent 11 steps/dt.*differ from the first"):
         conv.prediction_array_to_mixture(msg)
+    msg = conv.prediction_array(_mixture())
+    msg.predictions[1].dt = float("nan")
+    with pytest.raises(conv.MessageError, match="agent 11 steps/dt"):
+        conv.prediction_array_to_mixture(msg)
+
+
+def test_prediction_values_are_left_to_the_validity_rule(conv):
+    """Weights and non-finite numbers pass the decoder unchanged; check_prediction judges them."""
+    from dra_mppi_ros.validity import check_prediction
+
+    msg = conv.prediction_array(_mixture())
+    msg.predictions[1].weights = [0.5, 0.2, 0.1]
+    msg.predictions[0].covariances = [float("nan")] + list(msg.predictions[0].covariances[1:])
+    back = conv.prediction_array_to_mixture(msg)
+    assert np.isnan(back.covariances[0, 0, 0, 0, 0])
+    np.testing.assert_allclose(back.weights[1], [0.5, 0.2, 0.1])
+    checked = check_prediction(back)
+    assert checked.safe and checked.prediction.ids.tolist() == [11]
+    assert checked.summary("dropped") == "agent 3 covariance not finite"
+    np.testing.assert_allclose(checked.prediction.weights[0], np.array([0.5, 0.2, 0.1]) / 0.8)
 
 
 def test_planner_status_and_path_bytes_match(conv, factory):

@@ -209,7 +209,7 @@ def test_predictor_crash_brakes_the_robot_and_a_restart_lets_it_drive_on(roscore
     launch = monitor = restarted = None
     try:
         launch = sim_launch(roscore, tmp_path / "launch.log", "scenario:=corridor_4_unimodal",
-                            "shutdown_on_finish:=false")
+                            "shutdown_on_finish:=false", "required:=false")  # the predictor is killed and restarted
         monitor = subprocess.Popen([sys.executable, "-c", MONITOR], env=roscore, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, start_new_session=True)
         report = None

@@ -3,9 +3,10 @@
 A :class:`~dra_mppi_ros.types.MixturePrediction` made at ``stamp`` gives step ``i`` at
 ``stamp + (i + 1) * prediction.dt``; the planner needs positions at ``now + t * dt`` for
 ``t = 1 .. T``. Means are interpolated linearly in time (extrapolated linearly beyond either end:
-constant velocity), covariances interpolated and held at the ends. Agents with any non-finite value,
-non-positive total weight or a non-positive-definite covariance are dropped and counted; agents that
-cannot come near any rollout within the horizon are ignored (counted separately).
+constant velocity), covariances interpolated and held at the ends. The prediction must already have
+passed :func:`dra_mppi_ros.validity.check_prediction` (the planner does that first: dropped agents
+removed, repairs applied, unsafe predictions never reach here); agents that cannot come near any
+rollout within the horizon are ignored (counted).
 """
 
 from __future__ import annotations
@@ -58,29 +59,6 @@ def empty_agents(horizon: int, device: torch.device, dtype: torch.dtype, dropped
     )
 
 
-def valid_agent_mask(prediction: MixturePrediction, covariance_floor: float = 0.0) -> np.ndarray:
-    """[N_o] bool: finite means/covariances/weights/radius, weights >= 0 summing > 0, PD covariances."""
-    n = prediction.num_agents
-    if n == 0:
-        return np.zeros(0, dtype=bool)
-    means = prediction.means.reshape(n, -1)
-    covs = prediction.covariances
-    ok = np.isfinite(means).all(axis=1)
-    ok &= np.isfinite(covs.reshape(n, -1)).all(axis=1)
-    ok &= np.isfinite(prediction.weights).all(axis=1) & np.isfinite(prediction.radii) & (prediction.radii >= 0)
-    weights = np.where(np.isfinite(prediction.weights), prediction.weights, -1.0)
-    ok &= (weights >= 0).all(axis=1) & (weights.sum(axis=1) > 0)
-    with np.errstate(invalid="ignore"):
-        cxx = covs[..., 0, 0] + covariance_floor
-        cyy = covs[..., 1, 1] + covariance_floor
-        cxy = 0.5 * (covs[..., 0, 1] + covs[..., 1, 0])
-        pd = (cxx > 0) & (cxx * cyy - cxy * cxy > 0)
-        # Modes with zero weight (padding) may hold anything finite.
-        pd |= (weights <= 0)[:, :, None]
-    ok &= pd.reshape(n, -1).all(axis=1)
-    return ok
-
-
 def _time_indices(now: float, stamp: float, pred_dt: float, dt: float, horizon: int):
     """Fractional prediction index of each planning step t = 1..T: f = (now + t dt - stamp) / pred_dt - 1."""
     times = now + dt * np.arange(1, horizon + 1, dtype=float)
@@ -120,24 +98,21 @@ def prepare_agents(
     covariance_floor: float,
     device: torch.device,
     dtype: torch.dtype,
+    dropped: int = 0,
 ) -> PlanningAgents:
-    """Sanitise, align and move a prediction to ``device``.
+    """Align a checked prediction to the planning steps and move it to ``device``.
+
+    ``dropped``: agents the validity check removed (reported in the result).
 
     ``reach`` [m]: how far the robot can get within the horizon plus a margin; agents whose every mode
     stays farther than ``reach + radius + 4 std`` from ``robot_xy`` are ignored.
     """
     if prediction is None:
-        return empty_agents(horizon, device, dtype)
+        return empty_agents(horizon, device, dtype, dropped=dropped)
     age = float(now - prediction.stamp)
     if prediction.num_agents == 0:
-        return empty_agents(horizon, device, dtype, age=age)
-    if not (np.isfinite(prediction.dt) and prediction.dt > 0 and np.isfinite(prediction.stamp)):
-        return empty_agents(horizon, device, dtype, dropped=prediction.num_agents, age=age)
-    valid = valid_agent_mask(prediction, covariance_floor)
-    dropped = int((~valid).sum())
-    if not valid.any():
         return empty_agents(horizon, device, dtype, dropped=dropped, age=age)
-    pred = prediction.select(valid) if dropped else prediction
+    pred = prediction
     means, covs = align_prediction(pred, now, dt, horizon)
     weights = np.where(pred.weights > 0, pred.weights, 0.0)
     weights = weights / weights.sum(axis=1, keepdims=True)

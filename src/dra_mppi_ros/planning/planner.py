@@ -53,6 +53,7 @@ from dra_mppi_ros.planning.result import (
 )
 from dra_mppi_ros.sampling import HaltonSplineNoise
 from dra_mppi_ros.types import STATE_OMEGA, STATE_V, MixturePrediction
+from dra_mppi_ros.validity import DROPPED, UNSAFE, check_prediction, report_repairs
 
 #: ``estimator_factory(method, device=, dtype=, n_mc=, seed=)`` -> callable
 #: ``(positions [K, T, 2], means, covariances, weights, radius) -> cp [K, T]`` (see dra_mppi_ros.risk).
@@ -226,11 +227,26 @@ class MppiPlanner:
             agents = empty_agents(self.horizon, self.device, self.dtype, age=now - float(prediction.stamp))
             return self._stopped(state, STATUS_BRAKING, "predictions stale (%.2f s old)" % agents.age, start,
                                  brake=True, agents=agents)
+        checked = None
+        if prediction is not None:
+            checked = check_prediction(prediction)
+            if not checked.safe:
+                agents = empty_agents(self.horizon, self.device, self.dtype, dropped=checked.num_dropped,
+                                      age=now - float(prediction.stamp))
+                return self._stopped(state, STATUS_BRAKING, "prediction invalid: " + checked.summary(UNSAFE),
+                                     start, brake=True, agents=agents)
+            report_repairs(checked)
+            prediction = checked.prediction
         agents = prepare_agents(
             prediction, now, self.dt, self.horizon, state[:2], self.robot_radius, self._reach,
             self.config["agents"]["covariance_floor"], self.device, self.dtype,
+            dropped=checked.num_dropped if checked is not None else 0,
         )
-        return self._mppi_step(state, agents, start)
+        result = self._mppi_step(state, agents, start)
+        if checked is not None and checked.dropped and result.diagnostics.status == STATUS_OK:
+            result.diagnostics.reason = "ok; dropped %d invalid agent(s): %s" % (
+                checked.num_dropped, checked.summary(DROPPED))
+        return result
 
     def _sample_controls(self, state: np.ndarray) -> torch.Tensor:
         """Sampled control sequences V [K, T, 2]: noise around the warm start, then brake, then warm start."""
@@ -467,6 +483,15 @@ class VanillaMppiPlanner(MppiPlanner):
 
 
 PLANNERS = {"dra_mppi": DraMppiPlanner, "vanilla_mppi": VanillaMppiPlanner}
+
+
+def estimator_name_for(config: Mapping[str, Any]) -> str:
+    """The risk estimator a planner built from the validated ``config`` runs ("" for vanilla MPPI)."""
+    if config["planner"] != DraMppiPlanner.name:
+        return ""
+    from dra_mppi_ros import risk
+
+    return risk.DEFAULT_METHOD if config["estimator"] is None else config["estimator"]
 
 
 def make_planner(config: Optional[Mapping[str, Any]] = None, estimator_factory: Optional[EstimatorFactory] = None,

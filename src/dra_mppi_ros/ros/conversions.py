@@ -224,18 +224,21 @@ def prediction_array(prediction: MixturePrediction) -> PredictionArray:
 
 def prediction_array_to_mixture(msg: PredictionArray, horizon: Optional[int] = None,
                                 dt: Optional[float] = None) -> MixturePrediction:
-    """PredictionArray -> MixturePrediction, agents with fewer modes padded with zero weight.
+    """PredictionArray -> MixturePrediction (structure only), agents with fewer modes padded with zero weight.
 
     Every prediction must share ``steps`` and ``dt`` (those of the first one; with no predictions,
-    ``horizon`` and ``dt`` give the empty mixture's shape, defaults 1 step of 0.2 s). Arrays of the
-    wrong length, non-finite numbers or weights that do not sum to 1 raise :class:`MessageError`.
+    ``horizon`` and ``dt`` give the empty mixture's shape, defaults 1 step of 0.2 s). What cannot be put
+    into the arrays (no weights, arrays of the wrong length, steps or dt that differ or are not
+    positive) raises :class:`MessageError` naming the agent and the field. The values themselves
+    (non-finite numbers, radii, covariances, weights) are judged by the one validity rule,
+    :func:`dra_mppi_ros.validity.check_prediction`, which the planner applies to every prediction.
     """
     stamp, frame = to_seconds(msg.header.stamp), msg.header.frame_id
     if not msg.predictions:
         return MixturePrediction.empty(horizon or 1, dt if dt is not None else 0.2, stamp, frame)
     steps, step_dt = int(msg.predictions[0].steps), float(msg.predictions[0].dt)
     if steps < 1 or not (math.isfinite(step_dt) and step_dt > 0.0):
-        raise MessageError("dra_mppi_ros/Prediction id %d: steps %d and dt %r must be positive"
+        raise MessageError("agent %d steps/dt: (%d, %r) must be positive"
                            % (msg.predictions[0].id, steps, step_dt))
     modes = max(len(p.weights) for p in msg.predictions)
     n = len(msg.predictions)
@@ -243,22 +246,19 @@ def prediction_array_to_mixture(msg: PredictionArray, horizon: Optional[int] = N
     covs = np.tile(np.eye(2), (n, modes, steps, 1, 1))
     weights = np.zeros((n, modes))
     for o, p in enumerate(msg.predictions):
-        where = "dra_mppi_ros/Prediction id %d" % p.id
-        if int(p.steps) != steps or abs(float(p.dt) - step_dt) > 1e-9:
-            raise MessageError("%s: steps/dt (%d, %r) differ from the first prediction's (%d, %r)"
-                               % (where, p.steps, p.dt, steps, step_dt))
+        if int(p.steps) != steps or not abs(float(p.dt) - step_dt) <= 1e-9:  # NaN dt differs too
+            raise MessageError("agent %d steps/dt: (%d, %r) differ from the first prediction's (%d, %r)"
+                               % (p.id, p.steps, p.dt, steps, step_dt))
         m = len(p.weights)
         if m < 1:
-            raise MessageError("%s: no mode weights" % where)
-        if len(p.means) != m * steps * 2 or len(p.covariances) != m * steps * 4:
-            raise MessageError("%s: %d modes x %d steps need %d means and %d covariances, got %d and %d"
-                               % (where, m, steps, m * steps * 2, m * steps * 4, len(p.means), len(p.covariances)))
-        w = _finite(np.asarray(p.weights, dtype=float), where + " weights")
-        if np.any(w < 0.0) or abs(w.sum() - 1.0) > 1e-6:
-            raise MessageError("%s: weights must be >= 0 and sum to 1, got %s" % (where, w.tolist()))
-        weights[o, :m] = w
-        means[o, :m] = _finite(np.asarray(p.means, dtype=float), where + " means").reshape(m, steps, 2)
-        covs[o, :m] = _finite(np.asarray(p.covariances, dtype=float), where + " covariances").reshape(m, steps, 2, 2)
+            raise MessageError("agent %d weights: no mode weights" % p.id)
+        for name, values, size in (("means", p.means, m * steps * 2), ("covariances", p.covariances, m * steps * 4)):
+            if len(values) != size:
+                raise MessageError("agent %d %s: %d modes x %d steps need %d values, got %d"
+                                   % (p.id, name, m, steps, size, len(values)))
+        weights[o, :m] = np.asarray(p.weights, dtype=float)
+        means[o, :m] = np.asarray(p.means, dtype=float).reshape(m, steps, 2)
+        covs[o, :m] = np.asarray(p.covariances, dtype=float).reshape(m, steps, 2, 2)
     return MixturePrediction(
         ids=[p.id for p in msg.predictions], radii=[p.radius for p in msg.predictions], means=means,
         covariances=covs, weights=weights, dt=step_dt, stamp=stamp, frame_id=frame,

@@ -7,13 +7,17 @@
 3. the master is stopped, and the bag is scored by :mod:`dra_mppi_ros.evaluation` (rosbags, no ROS).
 
 Every process started here runs in its own process group and is stopped (SIGINT, then SIGKILL) on
-every exit path. The exit status is 0 when the run was recorded and scored, 1 otherwise.
+every exit path. The exit status is 0 when the run was recorded and scored, 1 otherwise: also when any
+node of the launch died (roslaunch itself exits 0 when a required node dies; the demo reads its log,
+:func:`launch_failures`), so a configuration error or a recorder that could not write its bag fails the
+demo with the node's name and exit code.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import shutil
 import signal
 import socket
@@ -76,6 +80,24 @@ def stop_group(process: Optional[subprocess.Popen], grace: float = 20.0) -> None
         pass
     if process.poll() is None:
         process.wait()
+
+
+_REQUIRED_DEATH = re.compile(r"REQUIRED process \[(?P<name>[^\]]+)\] has died!\s*\n(?P<how>[^\n]*)")
+_DEATH = re.compile(r"\[(?P<name>[^\]\s]+)\] process has died \[pid \d+, exit code (?P<code>-?\d+)")
+
+
+def launch_failures(log_text: str, finisher: str = "simulator") -> List[str]:
+    """Node deaths in a roslaunch log that mean the launch failed: every process that exited with a non-zero
+    code, and a required one other than ``finisher`` (the simulator, which ends a run by exiting cleanly)
+    that exited at all. One line each, ``"planner-4: exit code 2"``."""
+    failures = []
+    for match in _DEATH.finditer(log_text):
+        failures.append("%s: exit code %s" % (match.group("name"), match.group("code")))
+    for match in _REQUIRED_DEATH.finditer(log_text):
+        name, how = match.group("name"), match.group("how").strip()
+        if not name.startswith(finisher + "-") and "finished cleanly" in how:
+            failures.append("%s: required node exited (%s)" % (name, how))
+    return failures
 
 
 def launch_arguments(args: argparse.Namespace, bag: str) -> List[str]:
@@ -169,9 +191,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         stop_group(core)
     wall = time.monotonic() - began
     with open(launch_log) as log:
-        died = [line.rstrip() for line in log if "process has died" in line and "[simulator" not in line]
+        died = launch_failures(log.read())
     for line in died:
-        print("demo: %s" % line, file=sys.stderr)
+        print("demo: a node of the launch died: %s (see %s)" % (line, launch_log), file=sys.stderr)
+    if died:
+        return 1
     if not os.path.isfile(bag):
         print("demo: no bag was written (%s); see the logs in %s" % (bag, logs), file=sys.stderr)
         return 1

@@ -93,6 +93,19 @@ def wait_for_scenario(timeout: float, topic: str = "/scenario") -> Scenario:
     return Scenario.from_yaml_text(msg.data, source=topic)
 
 
+def check_recorded_run(run: Mapping[str, Any], planner: str, estimator: str) -> None:
+    """The ``run`` section of ``/scenario`` must name the planner and estimator this node runs: a bag
+    must record what actually ran (a stale parameter, or a launch that gave the simulator and the
+    planner different settings, would make it lie). Raises :class:`ConfigError` on a mismatch."""
+    if not run or not run.get("planner"):
+        return
+    recorded = (str(run.get("planner") or ""), str(run.get("estimator") or ""))
+    if recorded != (planner or "", estimator or ""):
+        raise ConfigError("/scenario records planner %r with estimator %r, but this node runs %r with %r: "
+                          "set planner:= and estimator:= once, for the whole launch"
+                          % (recorded + (planner, estimator)))
+
+
 def use_sim_time() -> bool:
     return bool(rospy.get_param("/use_sim_time", False))
 
@@ -104,6 +117,9 @@ def run_node(name: str, build: Callable[[], Any], spin: Optional[Callable[[Any],
     status :data:`CONFIG_ERROR_EXIT`; any other start-up error exits with status 1 and its traceback.
     """
     rospy.init_node(name)
+    from dra_mppi_ros.ros.guards import bridge_core_logging
+
+    bridge_core_logging()
     try:
         node = build()
     except ConfigError as exc:

@@ -5,14 +5,28 @@ latest predictions (:meth:`dra_mppi_ros.planning.MppiPlanner.plan`) and publishe
 ``/cmd_vel``, the diagnostics on ``/planner/status``, the plan on ``/planner/plan`` and, when someone
 listens, rviz markers on ``/planner/markers``.
 
-Safety:
+Safety (every case sends zero velocity and a status BRAKING or ERROR whose reason says why):
 
-- odometry or predictions whose age (now - header stamp) reaches ``stale_timeout`` (s, default 0.5), or none yet:
-  zero velocity and status BRAKING with the reason ("predictions stale (0.61 s old)"). A watchdog
-  at ``watchdog_rate`` (default 20 Hz) brakes as soon as an input goes stale, without waiting for
-  the next control period; a plan that finishes after its inputs went stale is not sent;
-- an exception in a planning step: zero velocity, status ERROR with the exception as the reason, the
-  traceback logged; the planner is reset and the node keeps running.
+- odometry or predictions whose age reaches ``stale_timeout`` (s, default 0.5), or none yet
+  ("predictions stale (0.61 s old)"). The age is the worse of the time since the header stamp and the
+  time since the message was received, so a stamp ahead of the clock never makes data look fresh;
+- messages stamped more than ``future_tolerance`` (s, default 0.2) ahead of the node's clock are
+  rejected (throttled warning), never adopted; once the held input goes stale the reason says why
+  ("odometry rejected: stamped 1000.00 s in the future ...");
+- inputs in another frame than ``frame_id`` are transformed with tf2 at their stamp; without a
+  transform they are rejected with the reason ("predictions rejected: no transform map -> odom ...");
+- a prediction message that cannot be decoded is rejected at once ("predictions rejected: agent 3
+  means: ..."); the values of a decoded one are judged by the planner's validity rule
+  (:mod:`dra_mppi_ros.validity`: NaN agents dropped and counted, repairable ones repaired, an unsafe
+  agent brakes with its id and field);
+- the clock moving backwards (a simulation reset, ``rosbag play -l --clock``): every input and the
+  warm start are dropped, zero velocity with "clock jumped back ..."; planning resumes on fresh data.
+  The timers use ``reset=True`` and catch every exception, so no clock jump or error ends them;
+- a watchdog at ``watchdog_rate`` (default 20 Hz) brakes as soon as an input goes stale, and when the
+  control loop has not finished a step for ``control_timeout`` s (a stuck or dead control loop); a
+  plan that finishes after its inputs went stale is not sent;
+- an exception in a planning step: status ERROR with the exception as the reason, the traceback
+  logged; the planner is reset and the node keeps running.
 
 Reference path: ``config/reference/path`` (a parameter), replaced by any ``nav_msgs/Path`` on
 ``reference_topic``; with ``use_scenario`` the latched ``/scenario`` gives path, goal, corridor walls,
@@ -37,8 +51,10 @@ from dra_mppi_ros.msg import PlannerStatus, PredictionArray
 from dra_mppi_ros.planning import make_planner, validate_planner_config
 from dra_mppi_ros.planning.result import PlanResult
 from dra_mppi_ros.ros import conversions, markers
-from dra_mppi_ros.ros.params import core_config, node_parameters, run_node, wait_for_scenario
+from dra_mppi_ros.ros.guards import FrameResolver, safe_timer
+from dra_mppi_ros.ros.params import check_recorded_run, core_config, node_parameters, run_node, wait_for_scenario
 from dra_mppi_ros.simulation.closed_loop import planner_config_for, status_fields
+from dra_mppi_ros.timing import ClockMonitor, InputSlot, StampPolicy
 from dra_mppi_ros.types import MixturePrediction
 
 PLANNER_NODE_SCHEMA = Schema(
@@ -46,12 +62,16 @@ PLANNER_NODE_SCHEMA = Schema(
         "config_file": Field("str", "", "planner YAML (empty: the package's config/planner.yaml)"),
         "config": Field("dict", {}, "overrides merged over config_file (e.g. planner: vanilla_mppi)"),
         "rate": Field("float", 5.0, "control rate (Hz), paper: 5", minimum=0.1),
-        "stale_timeout": Field("float", 0.5, "odometry / predictions this old (s, by header stamp) -> zero velocity",
-                               minimum=0.01),
+        "stale_timeout": Field("float", 0.5, "odometry / predictions this old (s; the worse of stamp age and "
+                               "time since received) -> zero velocity", minimum=0.01),
+        "future_tolerance": Field("float", 0.2, "inputs stamped more than this (s) ahead of the clock are rejected",
+                                  minimum=0.0),
+        "control_timeout": Field("float", 1.0, "no finished control step for this long (s) -> the watchdog brakes",
+                                 minimum=0.05),
         "watchdog_rate": Field("float", 20.0, "rate (Hz) of the staleness check between control steps", minimum=1.0),
         "require_predictions": Field("bool", True, "brake until predictions arrive (false: plan without agents)"),
         "reference_topic": Field("str", "/reference_path", "nav_msgs/Path topic replacing the reference path"),
-        "frame_id": Field("str", "odom", "planning frame (odometry, predictions and path must be in it)"),
+        "frame_id": Field("str", "odom", "planning frame (inputs in other frames are transformed with tf2)"),
         "use_scenario": Field("bool", False, "take path, goal, walls and overrides from the latched /scenario"),
         "scenario_timeout": Field("float", 60.0, "wall seconds to wait for /scenario", minimum=0.0),
         "torch_threads": Field("int", 1, "torch.set_num_threads before the planner is built (0: torch's default; "
@@ -66,10 +86,12 @@ class PlannerNode:
     """The control loop; see the module docstring for the behaviour."""
 
     def __init__(self, params: Dict[str, Any], config: Dict[str, Any], x_range: Optional[Tuple[float, float]] = None,
-                 planner: Optional[Any] = None, connect: bool = True):
+                 planner: Optional[Any] = None, connect: bool = True, frames: Optional[FrameResolver] = None,
+                 scenario_run: Optional[Dict[str, Any]] = None):
         """``planner``: an already built planner (default: ``make_planner(config)``); ``connect=False``
         creates no publishers, subscribers or timers (the caller sets ``cmd_pub``, ``status_pub``,
-        ``plan_pub``, ``marker_pub`` and drives the callbacks)."""
+        ``plan_pub``, ``marker_pub`` and drives the callbacks); ``frames``: the tf2 lookups (default: a
+        listener with ``connect``, else a buffer the caller fills)."""
         self.params = params
         self.config = config
         if planner is None and params["torch_threads"] > 0:
@@ -77,30 +99,37 @@ class PlannerNode:
 
             torch.set_num_threads(params["torch_threads"])
         self.planner = planner if planner is not None else make_planner(config)
+        if scenario_run is not None:
+            check_recorded_run(scenario_run, self.planner.name, self.planner.estimator_name)
         self.frame_id = params["frame_id"]
         self.timeout = params["stale_timeout"]
+        policy = StampPolicy(params["stale_timeout"], params["future_tolerance"])
         self._x_range = x_range
         self._data_lock = threading.Lock()
         self._publish_lock = threading.Lock()
-        self._odom: Optional[Tuple[float, np.ndarray]] = None  # (stamp, state [5])
-        self._prediction: Optional[MixturePrediction] = None
+        self._odom: InputSlot[np.ndarray] = InputSlot("odometry", policy)
+        self._prediction: InputSlot[MixturePrediction] = InputSlot("predictions", policy)
+        self._clock = ClockMonitor()
+        self._jump: Optional[str] = None  # why the inputs were dropped, until the next plan
+        self._last_step: Optional[float] = None  # ROS time of the last finished control step
         self._braking_reason: Optional[str] = None  # set while the node itself holds the robot at zero
         self._reset_pending = False  # reset the planner (control thread only) before its next step
-        self._warned_frames = set()
+        self.frames = frames if frames is not None else FrameResolver(self.frame_id, listen=connect)
         if not connect:
             return
-        self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
-        self.status_pub = rospy.Publisher("/planner/status", PlannerStatus, queue_size=10)
-        self.plan_pub = rospy.Publisher("/planner/plan", Path, queue_size=1)
-        self.marker_pub = rospy.Publisher("/planner/markers", MarkerArray, queue_size=1)
+        self.cmd_pub = rospy.Publisher("cmd_vel", Twist, queue_size=1)
+        self.status_pub = rospy.Publisher("planner/status", PlannerStatus, queue_size=10)
+        self.plan_pub = rospy.Publisher("planner/plan", Path, queue_size=1)
+        self.marker_pub = rospy.Publisher("planner/markers", MarkerArray, queue_size=1)
         self.subs = [
-            rospy.Subscriber("/odom", Odometry, self._odometry, queue_size=1),
-            rospy.Subscriber("/pedestrians/predictions", PredictionArray, self._predictions, queue_size=1),
+            rospy.Subscriber("odom", Odometry, self._odometry, queue_size=1),
+            rospy.Subscriber("pedestrians/predictions", PredictionArray, self._predictions, queue_size=1),
         ]
         if params["reference_topic"]:
             self.subs.append(rospy.Subscriber(params["reference_topic"], Path, self._reference, queue_size=1))
-        self.timer = rospy.Timer(rospy.Duration(1.0 / params["rate"]), self._control_step)
-        self.watchdog = rospy.Timer(rospy.Duration(1.0 / params["watchdog_rate"]), self._watch)
+        rospy.on_shutdown(self._on_shutdown)
+        self.timer = safe_timer(1.0 / params["rate"], self._control_step, "control step")
+        self.watchdog = safe_timer(1.0 / params["watchdog_rate"], self._watch, "watchdog")
         rospy.loginfo("%s: %s (%s), %d samples x %d steps, %.1f Hz, stale timeout %.2f s, device %s",
                       rospy.get_name(), self.planner.name, self.planner.estimator_name or "-",
                       self.planner.num_samples, self.planner.horizon, params["rate"], self.timeout,
@@ -109,47 +138,79 @@ class PlannerNode:
     @classmethod
     def from_parameters(cls) -> PlannerNode:
         params = node_parameters(PLANNER_NODE_SCHEMA)
-        validate, x_range = validate_planner_config, None
+        validate, x_range, run = validate_planner_config, None, None
         if params["use_scenario"]:
             scenario = wait_for_scenario(params["scenario_timeout"])
             x_range = (scenario.data["corridor"]["x_min"], scenario.data["corridor"]["x_max"])
+            run = scenario.data.get("run")
 
             def validate(data: Dict[str, Any]) -> Dict[str, Any]:
                 # as the headless runner: the task (path, goal, walls, radius, v_ref), then planner_overrides
                 return planner_config_for(scenario, data)
 
-        return cls(params, core_config(params, validate, "planner.yaml"), x_range)
+        return cls(params, core_config(params, validate, "planner.yaml"), x_range, scenario_run=run)
+
+    def _on_shutdown(self) -> None:
+        """Best effort: a last zero velocity, so a robot whose base keeps the last command stops."""
+        try:
+            self.cmd_pub.publish(conversions.cmd_vel(0.0, 0.0))
+        except Exception:  # noqa: BLE001 - the publisher may already be closed
+            pass
+
+    # -- time ---------------------------------------------------------------------------------------
+    def _now(self) -> float:
+        """ROS time (s); a backwards jump drops every input and the warm start (caller holds no lock)."""
+        now = rospy.Time.now().to_sec()
+        with self._data_lock:
+            back = (self._clock.last - now) if self._clock.last is not None else 0.0
+            if self._clock.jumped(now):
+                self._odom.clear()
+                self._prediction.clear()
+                self._last_step = None
+                self._reset_pending = True
+                self._jump = "clock jumped back %.2f s: inputs dropped" % back
+                rospy.logwarn("%s: %s", rospy.get_name(), self._jump)
+        return now
 
     # -- inputs -----------------------------------------------------------------------------------
-    def _check_frame(self, frame: str, what: str) -> None:
-        if frame and frame != self.frame_id and what not in self._warned_frames:
-            self._warned_frames.add(what)
-            rospy.logwarn("%s: %s in frame %r, planning in %r (no transform applied)",
-                          rospy.get_name(), what, frame, self.frame_id)
+    def _refused(self, slot: InputSlot, reason: str, discard: bool) -> None:
+        with self._data_lock:
+            text = slot.refuse(reason, discard)
+        rospy.logwarn_throttle(5.0, "%s: %s" % (rospy.get_name(), text))
+
+    def _offer(self, slot: InputSlot, value: Any, stamp: float, now: float) -> None:
+        with self._data_lock:
+            rejected = slot.offer(value, stamp, now)
+        if rejected is not None:
+            rospy.logwarn_throttle(5.0, "%s: %s" % (rospy.get_name(), rejected))
 
     def _odometry(self, msg: Odometry) -> None:
+        now = self._now()
+        stamp = conversions.to_seconds(msg.header.stamp)
         try:
             state = conversions.odometry_to_state(msg)
-        except ValueError as exc:
-            rospy.logwarn_throttle(5.0, "%s: dropped odometry: %s" % (rospy.get_name(), exc))
+            state = self.frames.pose(msg.header.frame_id, stamp).state(state)
+        except ValueError as exc:  # MessageError, FrameError
+            self._refused(self._odom, str(exc), discard=False)
             return
-        self._check_frame(msg.header.frame_id, "odometry")
-        with self._data_lock:
-            self._odom = (conversions.to_seconds(msg.header.stamp), state)
+        self._offer(self._odom, state, stamp, now)
 
     def _predictions(self, msg: PredictionArray) -> None:
+        now = self._now()
         try:
             prediction = conversions.prediction_array_to_mixture(msg, self.planner.horizon, self.planner.dt)
-        except ValueError as exc:
-            rospy.logwarn_throttle(5.0, "%s: dropped predictions: %s" % (rospy.get_name(), exc))
+            pose = self.frames.pose(msg.header.frame_id, prediction.stamp)
+            if not pose.is_identity:
+                prediction = pose.prediction(prediction, self.frame_id)
+        except ValueError as exc:  # MessageError, FrameError: the newest forecast is unusable
+            self._refused(self._prediction, str(exc), discard=True)
             return
-        self._check_frame(msg.header.frame_id, "predictions")
-        with self._data_lock:
-            self._prediction = prediction
+        self._offer(self._prediction, prediction, prediction.stamp, now)
 
     def _reference(self, msg: Path) -> None:
         try:
             points = conversions.path_to_points(msg)
+            points = self.frames.pose(msg.header.frame_id, conversions.to_seconds(msg.header.stamp)).points(points)
             with self._data_lock:
                 self.planner.set_reference_path(points)
             rospy.loginfo("%s: reference path of %d points from %s", rospy.get_name(), len(points),
@@ -158,25 +219,30 @@ class PlannerNode:
             rospy.logwarn("%s: ignored reference path: %s", rospy.get_name(), exc)
 
     def input_problem(self, now: float) -> Optional[str]:
-        """Why the node must not plan at ``now`` (s): missing or stale inputs; None when all is fresh."""
+        """Why the node must not plan at ``now`` (s): missing, stale or rejected inputs, a clock jump, a
+        stalled control loop; None when all is fresh."""
         with self._data_lock:
-            odom, prediction = self._odom, self._prediction
-        if odom is None:
-            return "waiting for odometry"
-        if now - odom[0] >= self.timeout:
-            return "odometry stale (%.2f s old)" % (now - odom[0])
-        if prediction is None:
-            return "waiting for predictions" if self.params["require_predictions"] else None
-        if now - prediction.stamp >= self.timeout:
-            return "predictions stale (%.2f s old)" % (now - prediction.stamp)
+            problem = self._odom.problem(now)
+            if problem is None and (self._prediction.item is not None or self.params["require_predictions"]
+                                    or self._prediction.rejected is not None):
+                problem = self._prediction.problem(now)
+            if problem is not None and self._jump is not None:
+                problem = "%s; %s" % (self._jump, problem)
+        return problem
+
+    def _stalled(self, now: float) -> Optional[str]:
+        with self._data_lock:
+            last = self._last_step
+        if last is not None and now - last >= self.params["control_timeout"]:
+            return "control loop stalled (no step for %.2f s)" % (now - last)
         return None
 
     # -- outputs ------------------------------------------------------------------------------------
     def _brake(self, now: float, reason: str, status: int) -> None:
         """Zero velocity and a status saying why (caller holds the publish lock)."""
         with self._data_lock:
-            prediction = self._prediction
-        age = now - prediction.stamp if prediction is not None else -1.0
+            age = self._prediction.age(now)
+        age = -1.0 if age is None else age
         self.cmd_pub.publish(conversions.cmd_vel(0.0, 0.0))
         self.status_pub.publish(conversions.planner_status(now, dict(
             planner=self.planner.name, estimator=self.planner.estimator_name, status=status, reason=reason,
@@ -188,24 +254,31 @@ class PlannerNode:
         self._braking_reason = reason
 
     def _watch(self, _event) -> None:
-        now = rospy.Time.now().to_sec()
-        problem = self.input_problem(now)
+        now = self._now()
+        problem = self.input_problem(now) or self._stalled(now)
         if problem is None:
             return
         with self._publish_lock:
-            if self._braking_reason is None:
+            if self._braking_reason is None or problem.startswith("control loop stalled"):
                 self._brake(now, problem, PlannerStatus.BRAKING)
 
     def _control_step(self, _event) -> None:
-        now = rospy.Time.now().to_sec()
+        now = self._now()
+        try:
+            self._step(now)
+        finally:
+            with self._data_lock:
+                self._last_step = now
+
+    def _step(self, now: float) -> None:
         problem = self.input_problem(now)
         if problem is not None:
             with self._publish_lock:
                 self._brake(now, problem, PlannerStatus.BRAKING)
             return
         with self._data_lock:
-            stamp, state = self._odom
-            prediction = self._prediction
+            stamp, state = self._odom.item.stamp, self._odom.item.value
+            prediction = self._prediction.item.value if self._prediction.item is not None else None
         try:
             if self._reset_pending:
                 self._reset_pending = False
@@ -221,9 +294,9 @@ class PlannerNode:
                 self._brake(now, "error: %s: %s" % (type(exc).__name__, exc), PlannerStatus.ERROR)
             return
         with self._publish_lock:
-            after = rospy.Time.now().to_sec()
+            after = self._now()
             problem = self.input_problem(after)
-            if problem is not None:  # the inputs went stale while planning: do not send the plan
+            if problem is not None:  # the inputs went stale (or the clock jumped) while planning
                 self._brake(after, problem, PlannerStatus.BRAKING)
                 return
             self.cmd_pub.publish(conversions.cmd_vel(*command))
@@ -232,6 +305,8 @@ class PlannerNode:
             if self._braking_reason is not None:
                 rospy.loginfo("%s: planning again (%s)", rospy.get_name(), result.diagnostics.reason)
             self._braking_reason = None
+            with self._data_lock:
+                self._jump = None
         if self.params["publish_markers"] and self.marker_pub.get_num_connections() > 0:
             self.marker_pub.publish(self._markers(stamp, result, prediction))
 

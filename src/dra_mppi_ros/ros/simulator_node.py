@@ -41,6 +41,7 @@ from visualization_msgs.msg import MarkerArray
 
 from dra_mppi_ros.configuration import ConfigError, Field, Schema
 from dra_mppi_ros.msg import AgentArray
+from dra_mppi_ros.planning.planner import estimator_name_for
 from dra_mppi_ros.ros import conversions, markers
 from dra_mppi_ros.ros.params import node_parameters, package_config_file, run_node, use_sim_time
 from dra_mppi_ros.simulation.closed_loop import planner_config_for, simulator_config_for
@@ -106,9 +107,9 @@ class SimulatorNode:
         self.wait_for = parse_wait_for(params["wait_for"])
         self.world = SimulatedWorld.from_planner_config(scenario, sim_config, plan_config, self.seed)
         self.scenario = scenario
-        estimator = plan_config["estimator"] if plan_config["planner"] == "dra_mppi" else ""
+        # the estimator the planner resolves (null: the risk package's default), as the headless runner records it
         self.recorded = Scenario(dict(scenario.data, simulator=sim_config)).with_run(
-            planner=plan_config["planner"], seed=self.seed, index=0, estimator=estimator or "",
+            planner=plan_config["planner"], seed=self.seed, index=0, estimator=estimator_name_for(plan_config),
             planner_config=plan_config, source="ros",
             tracker_config=perception.tracker_config if perception.use_tracker else None,
             predictor_config=perception.predictor.config,
