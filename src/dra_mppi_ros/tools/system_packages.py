@@ -35,6 +35,7 @@ REQUIRED_PACKAGES = (
     "python3-nav-msgs",
     "python3-visualization-msgs",
     "python3-tf2-msgs",
+    "python3-tf2-ros",
     "python3-venv",
     "g++",
     "make",
