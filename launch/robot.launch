@@ -26,8 +26,11 @@
   <arg name="planner_config" default="$(find dra_mppi_ros)/config/planner.yaml"/>
   <arg name="tracker_config" default="$(find dra_mppi_ros)/config/tracker.yaml"/>
   <arg name="predictor_config" default="$(find dra_mppi_ros)/config/predictor.yaml"/>
+  <arg name="use_sim_time" default="false" doc="run on /clock (a simulator or rosbag play --clock)"/>
   <arg name="rviz" default="false"/>
   <arg name="output" default="screen"/>
+
+  <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 
   <node pkg="dra_mppi_ros" type="tracker_node" name="tracker" required="true" clear_params="true"
         output="$(arg output)">

@@ -84,18 +84,20 @@ def stop_group(process: Optional[subprocess.Popen], grace: float = 20.0) -> None
 
 _REQUIRED_DEATH = re.compile(r"REQUIRED process \[(?P<name>[^\]]+)\] has died!\s*\n(?P<how>[^\n]*)")
 _DEATH = re.compile(r"\[(?P<name>[^\]\s]+)\] process has died \[pid \d+, exit code (?P<code>-?\d+)")
+_EXIT_CODE = re.compile(r"exit code (-?\d+)")
 
 
 def launch_failures(log_text: str, finisher: str = "simulator") -> List[str]:
-    """Node deaths in a roslaunch log that mean the launch failed: every process that exited with a non-zero
-    code, and a required one other than ``finisher`` (the simulator, which ends a run by exiting cleanly)
-    that exited at all. One line each, ``"planner-4: exit code 2"``."""
-    failures = []
-    for match in _DEATH.finditer(log_text):
-        failures.append("%s: exit code %s" % (match.group("name"), match.group("code")))
+    """Node deaths in a roslaunch log that mean the launch failed, one line each (``"planner-4: exit code 2"``):
+    every process that exited with a non-zero code, and a required one other than ``finisher`` (the
+    simulator, which ends a run by exiting cleanly) that exited at all."""
+    failures = ["%s: exit code %s" % (m.group("name"), m.group("code")) for m in _DEATH.finditer(log_text)]
     for match in _REQUIRED_DEATH.finditer(log_text):
         name, how = match.group("name"), match.group("how").strip()
-        if not name.startswith(finisher + "-") and "finished cleanly" in how:
+        code = _EXIT_CODE.search(how)
+        if code is not None and code.group(1) != "0":
+            failures.append("%s: exit code %s" % (name, code.group(1)))
+        elif not name.startswith(finisher + "-"):
             failures.append("%s: required node exited (%s)" % (name, how))
     return failures
 
@@ -106,7 +108,7 @@ def launch_arguments(args: argparse.Namespace, bag: str) -> List[str]:
         "scenario:=%s" % args.scenario, "planner:=%s" % args.planner, "seed:=%d" % args.seed,
         "record:=true", "bag:=%s" % bag, "rviz:=%s" % str(args.rviz).lower(),
         "real_time_factor:=%g" % args.real_time_factor, "shutdown_on_finish:=true",
-    ]
+    ] + list(args.launch_arg)
 
 
 def score(bag: str) -> bool:
@@ -147,6 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rviz", action="store_true", help="show the run in rviz (needs a display)")
     parser.add_argument("--out", default=os.path.join("build", "demo"), help="folder of bags and logs")
     parser.add_argument("--timeout", type=float, default=150.0, help="wall seconds before the run is stopped")
+    parser.add_argument("--bag", default=None, help="bag path (default: OUT/<scenario>_<planner>_<time>.bag)")
+    parser.add_argument("--launch-arg", action="append", default=[], metavar="NAME:=VALUE",
+                        help="a further sim.launch argument (repeatable), e.g. planner_config:=/tmp/planner.yaml")
     return parser
 
 
@@ -161,7 +166,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     out = os.path.abspath(args.out)
     logs = os.path.join(out, "logs", stamp)
     os.makedirs(logs, exist_ok=True)
-    bag = os.path.join(out, "%s_%s_%s.bag" % (args.scenario, args.planner, stamp))
+    bag = os.path.abspath(args.bag) if args.bag else os.path.join(out, "%s_%s_%s.bag" % (args.scenario, args.planner,
+                                                                                        stamp))
+    bad = [a for a in args.launch_arg if ":=" not in a]
+    if bad:
+        print("demo: --launch-arg %r is not NAME:=VALUE" % bad[0], file=sys.stderr)
+        return 2
     port = free_port()
     env = ros_environment(port, os.path.join(out, "ros_home"), logs)
     core = launch = None

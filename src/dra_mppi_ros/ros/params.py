@@ -89,6 +89,8 @@ def wait_for_scenario(timeout: float, topic: str = "/scenario") -> Scenario:
     try:
         msg = rospy.wait_for_message(topic, String, timeout=timeout)
     except rospy.ROSException:
+        if rospy.is_shutdown():  # the launch is ending (e.g. the simulator failed): not this node's error
+            raise rospy.ROSInterruptException("shut down while waiting for %s" % topic) from None
         raise ConfigError("no scenario on %s within %.0f s (is the simulator running?)" % (topic, timeout)) from None
     return Scenario.from_yaml_text(msg.data, source=topic)
 
@@ -128,6 +130,7 @@ def run_node(name: str, build: Callable[[], Any], spin: Optional[Callable[[Any],
         raise SystemExit(CONFIG_ERROR_EXIT) from None
     except Exception as exc:  # start-up failure: report and exit non-zero
         if rospy.is_shutdown():
+            rospy.loginfo("%s: shut down while starting (%s)", rospy.get_name(), exc)
             return
         message = "%s: failed to start: %s\n%s" % (rospy.get_name(), exc, traceback.format_exc())
         rospy.logfatal(message)
