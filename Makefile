@@ -53,6 +53,8 @@ FORCE:
 
 lint: setup
 	$(VENV)/bin/ruff check src scripts test
+	@# Noetic robots run Python 3.8: no 3.9+ API may slip into the package or its scripts.
+	$(VENV)/bin/vermin -q -t=3.8- --violations --no-tips --eval-annotations src scripts
 	@# rosdep has no database offline: catkin_lint then ignores unknown dependencies (warned on stderr).
 	$(VENV)/bin/catkin_lint --strict -W2 --offline $(WS)/src/dra_mppi_ros
 
