@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import threading
 import traceback
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 import rospy
@@ -114,6 +114,10 @@ class PlannerNode:
         self._last_step: Optional[float] = None  # ROS time of the last finished control step
         self._braking_reason: Optional[str] = None  # set while the node itself holds the robot at zero
         self._reset_pending = False  # reset the planner (control thread only) before its next step
+        self._hold: Optional[str] = None  # set by hold(): zero velocity with this reason until release()
+        #: Called after every control step and watchdog brake with ``(now, status fields, PlanResult or None)``
+        #: (the fields of the PlannerStatus just published): action feedback, diagnostics.
+        self.step_listeners: List[Callable[[float, Dict[str, Any], Optional[PlanResult]], None]] = []
         self.frames = frames if frames is not None else FrameResolver(self.frame_id, listen=connect)
         if not connect:
             return
@@ -211,17 +215,53 @@ class PlannerNode:
         try:
             points = conversions.path_to_points(msg)
             points = self.frames.pose(msg.header.frame_id, conversions.to_seconds(msg.header.stamp)).points(points)
-            with self._data_lock:
-                self.planner.set_reference_path(points)
+            self.set_path(points)
             rospy.loginfo("%s: reference path of %d points from %s", rospy.get_name(), len(points),
                           self.params["reference_topic"])
         except ValueError as exc:
             rospy.logwarn("%s: ignored reference path: %s", rospy.get_name(), exc)
 
-    def input_problem(self, now: float) -> Optional[str]:
-        """Why the node must not plan at ``now`` (s): missing, stale or rejected inputs, a clock jump, a
-        stalled control loop; None when all is fresh."""
+    # -- for extensions (goals, action server, diagnostics) ------------------------------------------
+    def hold(self, reason: str) -> None:
+        """Keep the robot at zero velocity with ``reason`` (e.g. "goal cancelled") until :meth:`release`."""
         with self._data_lock:
+            self._hold = reason
+
+    def release(self) -> None:
+        with self._data_lock:
+            self._hold = None
+
+    def latest_state(self) -> Optional[Tuple[float, np.ndarray]]:
+        """``(stamp, state [5])`` of the latest adopted odometry in the planning frame, or None."""
+        with self._data_lock:
+            item = self._odom.item
+        return None if item is None else (item.stamp, item.value.copy())
+
+    def set_path(self, points: np.ndarray, goal: Optional[np.ndarray] = None) -> None:
+        """Replace the reference path (planning frame) and its goal before the next step (the control thread
+        applies it, so a step never sees half a change); the warm start is dropped. Bad points raise
+        ``ValueError`` here, in the caller's thread."""
+        from dra_mppi_ros.planning.reference import ReferencePath
+
+        ReferencePath(points, goal)  # validate now
+        with self._data_lock:
+            self._pending_path = (np.array(points, dtype=float), None if goal is None else np.array(goal, dtype=float))
+
+    _pending_path: Optional[Tuple[np.ndarray, Optional[np.ndarray]]] = None
+
+    def _notify(self, now: float, fields: Dict[str, Any], result: Optional[PlanResult]) -> None:
+        for listener in self.step_listeners:
+            try:
+                listener(now, fields, result)
+            except Exception as exc:  # noqa: BLE001 - an extension must not stop the control loop
+                rospy.logerr_throttle(5.0, "%s: step listener %r failed: %s" % (rospy.get_name(), listener, exc))
+
+    def input_problem(self, now: float) -> Optional[str]:
+        """Why the node must not plan at ``now`` (s): a hold, missing, stale or rejected inputs, a clock jump,
+        a stalled control loop; None when all is fresh."""
+        with self._data_lock:
+            if self._hold is not None:
+                return self._hold
             problem = self._odom.problem(now)
             if problem is None and (self._prediction.item is not None or self.params["require_predictions"]
                                     or self._prediction.rejected is not None):
@@ -243,11 +283,13 @@ class PlannerNode:
         with self._data_lock:
             age = self._prediction.age(now)
         age = -1.0 if age is None else age
-        self.cmd_pub.publish(conversions.cmd_vel(0.0, 0.0))
-        self.status_pub.publish(conversions.planner_status(now, dict(
+        fields = dict(
             planner=self.planner.name, estimator=self.planner.estimator_name, status=status, reason=reason,
             num_samples=0, prediction_age=age, command=(0.0, 0.0), cp_first=-1.0, cp_max=-1.0,
-        ), self.frame_id))
+        )
+        self.cmd_pub.publish(conversions.cmd_vel(0.0, 0.0))
+        self.status_pub.publish(conversions.planner_status(now, fields, self.frame_id))
+        self._notify(now, fields, None)
         if self._braking_reason is None:
             rospy.logwarn("%s: zero velocity: %s", rospy.get_name(), reason)
             self._reset_pending = True  # the warm start belongs to the motion before the stop
@@ -279,7 +321,12 @@ class PlannerNode:
         with self._data_lock:
             stamp, state = self._odom.item.stamp, self._odom.item.value
             prediction = self._prediction.item.value if self._prediction.item is not None else None
+        with self._data_lock:
+            pending, self._pending_path = self._pending_path, None
         try:
+            if pending is not None:
+                self.planner.set_reference_path(*pending)
+                self._reset_pending = True
             if self._reset_pending:
                 self._reset_pending = False
                 self.planner.reset()
@@ -299,8 +346,10 @@ class PlannerNode:
             if problem is not None:  # the inputs went stale (or the clock jumped) while planning
                 self._brake(after, problem, PlannerStatus.BRAKING)
                 return
+            fields = status_fields(result, stamp)
             self.cmd_pub.publish(conversions.cmd_vel(*command))
-            self.status_pub.publish(conversions.planner_status(stamp, status_fields(result, stamp), self.frame_id))
+            self.status_pub.publish(conversions.planner_status(stamp, fields, self.frame_id))
+            self._notify(stamp, fields, result)
             self.plan_pub.publish(conversions.path(stamp, result.states, self.frame_id))
             if self._braking_reason is not None:
                 rospy.loginfo("%s: planning again (%s)", rospy.get_name(), result.diagnostics.reason)
