@@ -25,13 +25,17 @@ from dra_mppi_ros.evaluation.errors import (
     MissingScenarioError,
     MissingTopicError,
     ScoringFailure,
+    TimeResetError,
+    UnfinishedRecordingError,
+    UnstampedError,
 )
 from dra_mppi_ros.evaluation.metrics import RunScore, score_recording
 from dra_mppi_ros.evaluation.scoring import find_bags, score_bag, score_bags
 
 __all__ = [
     "BagError", "BagNotFoundError", "CorruptBagError", "InvalidMessageError", "InvalidScenarioError",
-    "MissingScenarioError", "MissingTopicError", "ScoringFailure", "GroupSummary", "RunRecording", "RunScore",
+    "MissingScenarioError", "MissingTopicError", "ScoringFailure", "TimeResetError", "UnfinishedRecordingError",
+    "UnstampedError", "GroupSummary", "RunRecording", "RunScore",
     "SCORING_SCHEMA", "Statistic", "find_bags", "load_scoring_config", "read_run", "score_bag", "score_bags",
     "score_recording", "summarize",
 ]

@@ -5,6 +5,12 @@ bag written by :class:`dra_mppi_ros.recording.RunRecorder` and one written by ``
 the same way, on a machine without ROS. All times are **header stamps** (the run's clock: simulated
 time in simulation), never bag receive times (``rosbag record`` stores wall-clock receive times).
 
+A run has one clock: per needed topic, header stamps must not go backwards in the order the messages were
+recorded (the chunk positions of a ROS 1 bag; a ROS 2 bag's time order) and must not all be zero. A bag that
+breaks this (a mid-bag clock reset, an unstamped publisher) is an error, not a run: sorting its stamps would
+mix two runs' data. A ``*.bag.active`` file is an unfinished recording (the recorders rename it when they
+close it) and is not read.
+
 Failures raise the :mod:`.errors` classes, each naming the file and the cause.
 """
 
@@ -15,7 +21,7 @@ import gc
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 import yaml
@@ -29,9 +35,15 @@ from dra_mppi_ros.evaluation.errors import (
     InvalidScenarioError,
     MissingScenarioError,
     MissingTopicError,
+    TimeResetError,
+    UnfinishedRecordingError,
+    UnstampedError,
 )
 from dra_mppi_ros.evaluation.records import MESSAGE_RECORDS, RAW_DECODERS, header_stamp
 from dra_mppi_ros.simulation.scenario import Scenario
+
+#: The name of a bag while its recorder writes it (``rosbag record``, :class:`~dra_mppi_ros.recording.RunRecorder`).
+ACTIVE_SUFFIX = ".bag.active"
 
 
 @dataclass
@@ -115,15 +127,19 @@ def read_run(path: str, topics: Mapping[str, str]) -> RunRecording:
     """Read one bag. ``topics`` maps the roles ``scenario``, ``odom``, ``ground_truth``, ``predictions``,
     ``status`` to topic names (``SCORING_SCHEMA['topics']``).
 
-    Raises BagNotFoundError, CorruptBagError, MissingTopicError, MissingScenarioError,
-    InvalidScenarioError or InvalidMessageError.
+    Raises BagNotFoundError, UnfinishedRecordingError, CorruptBagError, MissingTopicError, MissingScenarioError,
+    InvalidScenarioError, InvalidMessageError, UnstampedError or TimeResetError.
     """
     path = os.fspath(path)
     if not os.path.exists(path):
         raise BagNotFoundError(path, "no such file or directory")
+    if path.endswith(ACTIVE_SUFFIX):
+        raise UnfinishedRecordingError(path, "unfinished recording (%s: its recorder is still writing it or was "
+                                             "killed before closing it as .bag)" % ACTIVE_SUFFIX)
     if os.path.isfile(path) and not path.endswith(".bag"):
         raise CorruptBagError(path, "not a ROS 1 bag (expected a .bag file or a ROS 2 bag directory)")
     messages: Dict[str, List[Any]] = {role: [] for role in topics}
+    recorded_order: Dict[str, Optional[np.ndarray]] = {}
     try:
         with AnyReader([Path(path)]) as reader:
             available = reader.topics
@@ -140,15 +156,23 @@ def read_run(path: str, topics: Mapping[str, str]) -> RunRecording:
             connections = [c for c in reader.connections if c.topic in role_of]
             deserialize = _deserializer(reader, connections)
             decoders = {c.id: _decoder(role_of[c.topic], c, deserialize) for c in connections}
+            sources: Dict[str, List[int]] = {role: [] for role in topics}  # connection id of each message
             with _gc_paused():  # tens of thousands of small objects, none of them cyclic garbage
                 for connection, _, raw in reader.messages(connections=connections):
-                    messages[role_of[connection.topic]].append(decoders[connection.id](raw))
+                    role = role_of[connection.topic]
+                    messages[role].append(decoders[connection.id](raw))
+                    sources[role].append(connection.id)
+            by_id = {c.id: c for c in connections}
+            recorded_order = {role: _recorded_order(ids, by_id) for role, ids in sources.items()}
     except (MissingScenarioError, MissingTopicError):
         raise
     except Exception as exc:  # rosbags raises several types for damaged files (ReaderError, struct, lz4 ...)
         raise CorruptBagError(path, "cannot read the bag (truncated, unindexed or damaged): %s: %s"
                               % (type(exc).__name__, exc)) from None
     scenario = _scenario(path, messages["scenario"], topics["scenario"])
+    for role, msgs in messages.items():
+        if role != "scenario":
+            _check_clock(path, topics[role], _stamps(role, msgs), recorded_order.get(role))
     return RunRecording(
         path=path,
         scenario=scenario,
@@ -186,6 +210,52 @@ def _deserializer(reader: AnyReader, connections: List[Any]) -> Callable[[bytes,
     if len(_TYPESTORES) > 64:
         _TYPESTORES.clear()
     return store.deserialize_ros1
+
+
+def _recorded_order(ids: List[int], connections: Mapping[int, Any]) -> Optional[np.ndarray]:
+    """The permutation putting messages read in bag-time order (``ids``: each one's connection id) into the
+    order they were written, from the ROS 1 reader's index (chunk position, offset within the chunk; the
+    reader yields each connection's messages in its time-sorted index order). None when the reader keeps no
+    such index (ROS 2 bags): the read order is then the recorded one."""
+    if not ids:
+        return None
+    sources = np.asarray(ids, dtype=np.int64)
+    keys = np.empty((sources.shape[0], 2), dtype=np.int64)
+    for cid in np.unique(sources):
+        owner = getattr(connections[int(cid)], "owner", None)
+        indexes = getattr(owner, "indexes", None)
+        entries = indexes.get(int(cid)) if isinstance(indexes, dict) else None
+        rows = sources == cid
+        if entries is None or len(entries) != int(np.count_nonzero(rows)):
+            return None
+        try:
+            keys[rows] = [(entry.chunk_pos, entry.offset) for entry in entries]
+        except (AttributeError, TypeError, ValueError):  # another rosbags index layout
+            return None
+    return np.lexsort((keys[:, 1], keys[:, 0]))
+
+
+def _stamps(role: str, msgs: List[Any]) -> np.ndarray:
+    """Header stamps (s) of a role's records (:mod:`.records`: the stamp first) or messages, in read order."""
+    if role in MESSAGE_RECORDS:
+        return np.array([r[0] for r in msgs], dtype=float)
+    return np.array([header_stamp(m.header) for m in msgs], dtype=float)
+
+
+def _check_clock(path: str, topic: str, stamps: np.ndarray, recorded_order: Optional[np.ndarray]) -> None:
+    """UnstampedError when every stamp of ``topic`` is zero (two messages or more); TimeResetError when a stamp
+    is earlier than the one recorded before it."""
+    n = stamps.shape[0]
+    if n > 1 and not np.any(stamps):
+        raise UnstampedError(path, "%s: all %d header stamps are zero (its publisher does not stamp messages)"
+                             % (topic, n))
+    recorded = stamps if recorded_order is None else stamps[recorded_order]
+    back = np.flatnonzero(np.diff(recorded) < 0.0)
+    if back.size:
+        i = int(back[0])
+        raise TimeResetError(path, "%s: header stamps go back from %.3f s to %.3f s at message %d of %d in "
+                                   "recording order (a clock reset mid-bag; the bag mixes two time lines)"
+                             % (topic, recorded[i], recorded[i + 1], i + 2, n))
 
 
 @contextlib.contextmanager

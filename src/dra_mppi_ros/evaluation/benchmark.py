@@ -2,7 +2,7 @@
 
 Each bag: 20 Hz ``/odom`` and ``/pedestrians/ground_truth`` with 12 pedestrians, 5 Hz constant-velocity
 predictions (T = 20) and planner status, ``/scenario``. Prints one JSON object with the figures
-(target of issue 7: 100 bags in <= 30 s on the 2-core development machine).
+(target: 100 bags in <= 30 s on the 2-core development machine).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """``score_bags``: score run bags offline (rosbags only, no ROS) into tables, CSV, JSON and box plots.
 
 Exit status: 0 when every bag was scored, 1 when any bag became an error row (or none was found),
-2 for bad arguments or configuration.
+2 for bad arguments, configuration or an output path that cannot be written (checked before scoring).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from dra_mppi_ros.evaluation.metrics import RunScore
 from dra_mppi_ros.evaluation.plots import box_plots
 from dra_mppi_ros.evaluation.scoring import find_bags, score_bags
 from dra_mppi_ros.evaluation.tables import markdown_report, runs_csv, summary_csv, write_text
+from dra_mppi_ros.output_paths import OutputPathError, check_output_dir, check_output_file
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -65,7 +66,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         config = load_scoring_config(args.config)
-    except ConfigError as exc:
+        for option in ("--csv", "--summary-csv", "--markdown"):
+            check_output_file(getattr(args, option[2:].replace("-", "_")), option)
+        check_output_dir(args.plots, "--plots")
+    except (ConfigError, OutputPathError) as exc:
         print("score_bags: %s" % exc, file=sys.stderr)
         return 2
     bags = find_bags(args.paths)

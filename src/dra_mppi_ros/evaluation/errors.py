@@ -57,6 +57,27 @@ class InvalidMessageError(BagError):
     kind = "invalid_message"
 
 
+class UnfinishedRecordingError(BagError):
+    """A ``*.bag.active`` file: a recording still being written, or one whose recorder was killed (``rosbag
+    record`` and :class:`~dra_mppi_ros.recording.RunRecorder` rename it to ``*.bag`` when they close it)."""
+
+    kind = "unfinished"
+
+
+class UnstampedError(BagError):
+    """Every header stamp of a needed topic is zero: its publisher never stamped the messages, so the run has
+    no time axis."""
+
+    kind = "unstamped"
+
+
+class TimeResetError(BagError):
+    """The header stamps of a needed topic go backwards in recording order (a mid-bag clock reset, e.g. the
+    simulator restarted while ``rosbag record`` kept recording): two runs' data would be mixed."""
+
+    kind = "time_reset"
+
+
 class ScoringFailure(BagError):
     """An unexpected exception while scoring (a scorer bug); the message holds its type and text."""
 
@@ -67,6 +88,7 @@ ERROR_KINDS = tuple(
     cls.kind
     for cls in (
         BagNotFoundError, CorruptBagError, MissingScenarioError, InvalidScenarioError,
-        MissingTopicError, InvalidMessageError, ScoringFailure,
+        MissingTopicError, InvalidMessageError, UnfinishedRecordingError, UnstampedError, TimeResetError,
+        ScoringFailure,
     )
 )

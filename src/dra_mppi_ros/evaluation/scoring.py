@@ -8,15 +8,15 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Dict, Iterable, List, Optional, Sequence
 
-from dra_mppi_ros.evaluation.bag_reader import read_run
+from dra_mppi_ros.evaluation.bag_reader import ACTIVE_SUFFIX, read_run
 from dra_mppi_ros.evaluation.errors import BagError, ScoringFailure
 from dra_mppi_ros.evaluation.metrics import RunScore, score_recording
 
 
 def find_bags(paths: Iterable[str]) -> List[str]:
-    """Bag files named in ``paths``: files as given, directories searched recursively for ``*.bag`` (sorted;
-    a directory holding ``metadata.yaml`` is one ROS 2 bag). A path that does not exist is kept, so that it
-    becomes an error row."""
+    """Bag files named in ``paths``: files as given, directories searched recursively for ``*.bag`` and
+    ``*.bag.active`` (sorted; a directory holding ``metadata.yaml`` is one ROS 2 bag). A path that does not exist
+    and an unfinished recording (``.bag.active``) are kept, so that they become error rows."""
     bags: List[str] = []
     for path in paths:
         path = os.fspath(path)
@@ -24,7 +24,7 @@ def find_bags(paths: Iterable[str]) -> List[str]:
             found = []
             for root, dirs, files in os.walk(path):
                 dirs.sort()
-                found.extend(os.path.join(root, f) for f in files if f.endswith(".bag"))
+                found.extend(os.path.join(root, f) for f in files if f.endswith((".bag", ACTIVE_SUFFIX)))
                 for d in list(dirs):
                     if os.path.isfile(os.path.join(root, d, "metadata.yaml")):
                         found.append(os.path.join(root, d))

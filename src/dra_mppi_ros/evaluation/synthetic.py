@@ -77,25 +77,31 @@ def write_run_bag(
     write_detections: bool = False,
     status_fields: Optional[Callable[[int], dict]] = None,
     scenario_text: Optional[str] = None,
+    receive_times: Optional[Sequence[float]] = None,
 ) -> str:
     """Record ``run`` to ``path``. Every ``control_every``-th sample is a control step with a prediction (CV
     from the ground truth unless ``predictions`` are given) and a planner status (``compute_times[j]`` s, else
     10 ms). Topics not in ``topics`` are left out. Bag receive times are header stamps + ``receive_offset``
-    (as ``rosbag record`` stores wall-clock receive times). ``scenario_text`` replaces the ``/scenario`` YAML."""
+    (as ``rosbag record`` stores wall-clock receive times), or ``receive_times[i]`` for sample ``i`` when given.
+    ``scenario_text`` replaces the ``/scenario`` YAML.
+    Explicit ``predictions`` are recorded in stamp order, after the trajectories (a recorder writes messages
+    as they arrive; the scorer rejects header stamps that go back in recording order)."""
     topics = tuple(topics)
     radius = float(scenario.data["pedestrians"]["radius"])
     planner = str((scenario.data.get("run") or {}).get("planner", ""))
     frame = str(scenario.data["frame_id"])
-    explicit = list(predictions) if predictions is not None else None
+    explicit = sorted(predictions, key=lambda p: p.stamp) if predictions is not None else None
+    bag_times = (np.asarray(run.stamps, dtype=float) + receive_offset if receive_times is None
+                 else np.asarray(receive_times, dtype=float).reshape(len(run.stamps)))
     with RunRecorder(path, topics=topics) as rec:
         msgs = rec.msgs
         if "/scenario" in topics:
             text = scenario.to_yaml() if scenario_text is None else scenario_text
-            rec.write("/scenario", float(run.stamps[0]) + receive_offset, msgs.string(text))
+            rec.write("/scenario", float(bag_times[0]), msgs.string(text))
         control_index = 0
         for i, t in enumerate(run.stamps):
             t = float(t)
-            bag_t = t + receive_offset
+            bag_t = float(bag_times[i])
             if "/odom" in topics:
                 rec.write("/odom", bag_t, msgs.odometry(t, run.robot[i], frame))
             if "/pedestrians/ground_truth" in topics:

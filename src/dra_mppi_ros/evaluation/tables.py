@@ -38,9 +38,17 @@ def _percent(value: float) -> str:
     return "-" if math.isnan(value) else ("%.0f" % value if float(value).is_integer() else "%.1f" % value)
 
 
-def _markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(str(c).replace("|", "\\|") for c in row) + " |" for row in rows]
+def markdown_cell(value) -> str:
+    """``value`` as one table cell: ``|`` escaped, line breaks as ``<br>`` (a multi-line error message must not
+    end the row)."""
+    text = str(value).replace("\\", "\\\\").replace("|", "\\|")
+    return "<br>".join(text.replace("\r\n", "\n").replace("\r", "\n").split("\n"))
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A markdown table; every cell goes through :func:`markdown_cell`."""
+    lines = ["| " + " | ".join(markdown_cell(h) for h in header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(markdown_cell(c) for c in row) + " |" for row in rows]
     return "\n".join(lines)
 
 
@@ -98,13 +106,13 @@ def markdown_report(
     for model in models:
         block = [s for s in summaries if s.model == model]
         parts.append("%s %s\n\n%s" % (hashes, MODEL_TITLES.get(model, "Pedestrian model: %s" % model),
-                                      _markdown_table(PAPER_COLUMNS, paper_rows(block))))
+                                      markdown_table(PAPER_COLUMNS, paper_rows(block))))
     if summaries:
-        parts.append("%s Details\n\n%s" % (hashes, _markdown_table(detail_header(personal_space),
+        parts.append("%s Details\n\n%s" % (hashes, markdown_table(detail_header(personal_space),
                                                                   detail_rows(summaries, personal_space))))
     if errors:
         parts.append("%s Bags that could not be scored (%d)\n\n%s" % (
-            hashes, len(errors), _markdown_table(("File", "Kind", "Problem"),
+            hashes, len(errors), markdown_table(("File", "Kind", "Problem"),
                                                  [(e.file, e.error_kind, _cause(e)) for e in errors])))
     if not parts:
         parts.append("No bags scored.")

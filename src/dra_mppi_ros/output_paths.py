@@ -1,0 +1,60 @@
+"""Output paths of the command-line tools, checked before any work starts.
+
+A report path that cannot be written should be one clear line at start-up, not a traceback after minutes of
+runs or scoring. The checks ask the file system (a probe file is created and removed), so they hold for any
+user, root included, and for read-only mounts.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from typing import Optional
+
+
+class OutputPathError(ValueError):
+    """An output path that cannot be written; the message names the option and the path."""
+
+
+def check_output_file(path: Optional[str], option: str) -> None:
+    """``path`` can be written as a file: an existing writable file, or a new one in an existing writable
+    directory. ``None`` (not asked for) and ``-`` (stdout) pass. Raises OutputPathError."""
+    if path is None or path == "-":
+        return
+    if os.path.isdir(path):
+        raise OutputPathError("%s %s: is a directory, not a file" % (option, path))
+    if os.path.exists(path):
+        try:
+            with open(path, "a"):
+                pass
+        except OSError as exc:
+            raise OutputPathError("%s %s: cannot write: %s" % (option, path, exc.strerror or exc)) from None
+        return
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise OutputPathError("%s %s: %s is not an existing directory" % (option, path, parent))
+    _probe(parent, option, path)
+
+
+def check_output_dir(path: Optional[str], option: str) -> None:
+    """``path`` can hold output files: an existing writable directory, or one ``os.makedirs`` can create (its
+    nearest existing ancestor is a writable directory). ``None`` passes. Raises OutputPathError."""
+    if path is None:
+        return
+    existing = os.path.abspath(path)
+    while not os.path.lexists(existing):
+        existing = os.path.dirname(existing)
+    if not os.path.isdir(existing):
+        what = "is not a directory" if existing == os.path.abspath(path) else "%s is not a directory" % existing
+        raise OutputPathError("%s %s: %s" % (option, path, what))
+    _probe(existing, option, path)
+
+
+def _probe(directory: str, option: str, path: str) -> None:
+    try:
+        handle, name = tempfile.mkstemp(prefix=".write-check-", dir=directory)
+    except OSError as exc:
+        raise OutputPathError("%s %s: cannot write in %s: %s" % (option, path, directory, exc.strerror or exc)
+                              ) from None
+    os.close(handle)
+    os.remove(name)
