@@ -3,21 +3,26 @@
 1. Runs ``runs`` headless closed-loop episodes per scenario x planner through the runner
    (:func:`dra_mppi_ros.simulation.runner.run_task`, one bag per run), all configurations in one pool of
    ``jobs`` processes, interleaved by run index so that a partial set covers every configuration evenly.
-   It prints a time estimate first and shows a progress bar. ``--skip-existing`` resumes: a complete bag
-   already there is not rerun (a truncated one, e.g. from an interrupted run, is).
+   It prints a time estimate first and shows a progress bar. Each outcome is appended to
+   ``OUT/<scenario>/outcomes.jsonl`` as its run finishes (:class:`~dra_mppi_ros.simulation.runner.OutcomeLog`);
+   Ctrl-C stops with ``interrupted: N of M runs finished, ...`` (exit status 130). ``--skip-existing``
+   resumes: every bag already there is scored first, a bag the scorer accepts is reused (its score is the one
+   reported), any other (truncated, unfinished, a time reset, ...) is renamed ``*.bag.rejected`` and its run
+   is run again.
 2. Scores every bag (:mod:`.scoring`) and writes the report (``RESULTS.md``): the tables in the paper's
    layout, box plots and CSV tables (``docs/results/``), the paper's figures for comparison, checks of the
    expected shape, runner-vs-scorer agreement, and the commit, machine and date.
 
 ``--score-only`` skips step 1 (re-score existing bags). Parameters: ``config/experiments.yaml``.
-Exit status: 0 when every run finished and every bag was scored, 1 otherwise, 2 for bad arguments.
+Output paths (``out``, ``results``, ``plots``) are checked before anything runs. Exit status: 0 when every run
+finished and every bag was scored, 1 otherwise, 2 for bad arguments or an output path that cannot be
+written, 130 when interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import math
 import os
 import sys
@@ -31,18 +36,26 @@ from dra_mppi_ros.evaluation.metrics import RunScore
 from dra_mppi_ros.evaluation.paper_reference import PAPER_TABLES, paper_cells
 from dra_mppi_ros.evaluation.plots import box_plots
 from dra_mppi_ros.evaluation.provenance import git_commit, machine_description
-from dra_mppi_ros.evaluation.scoring import score_bags
+from dra_mppi_ros.evaluation.scoring import score_bag, score_bags
 from dra_mppi_ros.evaluation.tables import (
     MODEL_TITLES,
     PAPER_COLUMNS,
     markdown_report,
+    markdown_table,
     method_label,
     paper_rows,
     runs_csv,
     summary_csv,
 )
+from dra_mppi_ros.output_paths import OutputPathError, check_output_dir, check_output_file
 from dra_mppi_ros.simulation.config_files import config_path
-from dra_mppi_ros.simulation.runner import run_tasks
+from dra_mppi_ros.simulation.runner import (
+    INTERRUPTED_STATUS,
+    Interrupted,
+    OutcomeLog,
+    read_outcome_log,
+    run_tasks,
+)
 from dra_mppi_ros.simulation.scenario import Scenario
 
 EXPERIMENTS_SCHEMA = Schema(
@@ -92,23 +105,44 @@ def resolve_config_file(name: str) -> str:
     raise FileNotFoundError("scenario %r: no such file, nor in config/ or config/scenarios/" % name)
 
 
-def bag_is_complete(path: str) -> bool:
-    """True when ``path`` is a bag rosbags can open (its index was written: the run finished)."""
+def bag_is_complete(path: str, scoring_config: Optional[Dict[str, Any]] = None) -> bool:
+    """True when ``path`` is a bag the scorer scores (no error row): what ``--skip-existing`` reuses."""
     if not os.path.isfile(path):
         return False
-    from rosbags.rosbag1 import Reader
+    return not score_bag(path, scoring_config or load_scoring_config()).failed
 
-    try:
-        with Reader(path) as reader:
-            return reader.message_count > 0
-    except Exception:  # noqa: BLE001 - any failure to open means: not a complete bag
-        return False
+
+def check_existing(paths: Sequence[str], scoring_config: Dict[str, Any], jobs: int = 1,
+                   progress: bool = False) -> Dict[str, RunScore]:
+    """The scorer's row for each of ``paths`` that is a file, by path (the resume check)."""
+    existing = [p for p in paths if os.path.isfile(p)]
+    return dict(zip(existing, score_bags(existing, scoring_config, jobs=jobs, progress=progress)))
 
 
 def bag_path(out: str, scenario: str, planner: str, index: int) -> str:
     from dra_mppi_ros.simulation.runner import bag_name
 
     return os.path.join(out, scenario, bag_name(scenario, planner, index))
+
+
+#: Suffix a resume gives a bag the scorer rejects before its run is repeated.
+REJECTED_SUFFIX = ".rejected"
+
+
+def campaign_tasks(scenarios: Sequence[Tuple[str, Scenario]], planners: Sequence[str], runs: int, out: str,
+                   seed: Optional[int], planner_config: str) -> List[Dict[str, Any]]:
+    """Every run of the campaign as a :func:`dra_mppi_ros.simulation.runner.run_task` dict, ordered by run
+    index, then scenario, then planner."""
+    tasks = []
+    for index in range(runs):
+        for _, scenario in scenarios:
+            name = scenario.data["name"]
+            base = scenario.data["seed"] if seed is None else seed
+            for planner in planners:
+                tasks.append(dict(scenario=scenario.data, planner_config=os.path.abspath(planner_config),
+                                  planner=planner, estimator=None, seed=base + index, index=index,
+                                  bag_path=bag_path(out, name, planner, index)))
+    return tasks
 
 
 def plan_tasks(
@@ -119,23 +153,29 @@ def plan_tasks(
     seed: Optional[int],
     planner_config: str,
     skip_existing: bool,
+    existing: Optional[Dict[str, RunScore]] = None,
 ) -> Tuple[List[Dict[str, Any]], List[str], int]:
     """(tasks to run, every expected bag path, number skipped). Tasks are ordered by run index, then
-    scenario, then planner; their fields are those of :func:`dra_mppi_ros.simulation.runner.run_task`."""
-    tasks, expected, skipped = [], [], 0
-    for index in range(runs):
-        for _, scenario in scenarios:
-            name = scenario.data["name"]
-            base = scenario.data["seed"] if seed is None else seed
-            for planner in planners:
-                path = bag_path(out, name, planner, index)
-                expected.append(path)
-                if skip_existing and bag_is_complete(path):
-                    skipped += 1
-                    continue
-                os.makedirs(os.path.dirname(path), exist_ok=True)
-                tasks.append(dict(scenario=scenario.data, planner_config=os.path.abspath(planner_config),
-                                  planner=planner, estimator=None, seed=base + index, index=index, bag_path=path))
+    scenario, then planner; their fields are those of :func:`dra_mppi_ros.simulation.runner.run_task`.
+
+    With ``skip_existing`` a run is skipped when its bag scores: ``existing`` holds the scorer's rows of the
+    bags there (:func:`check_existing`; computed here in this process when None). A bag the scorer rejects is
+    renamed ``*.bag.rejected`` (kept for inspection) and its run planned again."""
+    planned = campaign_tasks(scenarios, planners, runs, out, seed, planner_config)
+    expected = [task["bag_path"] for task in planned]
+    if skip_existing and existing is None:
+        existing = check_existing(expected, load_scoring_config())
+    tasks, skipped = [], 0
+    for task in planned:
+        path = task["bag_path"]
+        if skip_existing and path in existing:
+            if not existing[path].failed:
+                skipped += 1
+                continue
+            if os.path.isfile(path):
+                os.replace(path, path + REJECTED_SUFFIX)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        tasks.append(task)
     return tasks, expected, skipped
 
 
@@ -148,37 +188,18 @@ def format_duration(seconds: float) -> str:
     return "%.1f h" % (seconds / 3600.0)
 
 
-def write_run_logs(out: str, outcomes: Sequence[Dict[str, Any]]) -> None:
-    """Merge ``outcomes`` into ``OUT/<scenario>/outcomes.jsonl`` (one line per planner and run) and append
-    failures with their tracebacks to ``OUT/failures.log``."""
-    by_scenario: Dict[str, List[Dict[str, Any]]] = {}
-    for o in outcomes:
-        by_scenario.setdefault(o["scenario"], []).append(o)
-    for scenario, rows in by_scenario.items():
-        path = os.path.join(out, scenario, "outcomes.jsonl")
-        merged = {(r["planner"], int(r["index"])): r for r in read_outcomes(path)}
-        merged.update({(r["planner"], int(r["index"])): r for r in rows})
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        with open(path, "w") as stream:
-            for key in sorted(merged):
-                stream.write(json.dumps(merged[key], sort_keys=True) + "\n")
-    failures = [o for o in outcomes if o["outcome"] == "failed"]
-    if failures:
-        now = datetime.datetime.now().isoformat(timespec="seconds")
-        with open(os.path.join(out, "failures.log"), "a") as stream:
-            for f in failures:
-                stream.write("=== %s %s %s run %03d seed %d: %s\n%s\n" % (
-                    now, f["scenario"], f["planner"], f["index"], f["seed"], f["error"], f.get("traceback", "")))
+OUTCOME_LOG = "outcomes.jsonl"
+
+
+def outcome_log(out: str) -> OutcomeLog:
+    """Outcomes go to ``OUT/<scenario>/outcomes.jsonl`` (one line per planner and run once compacted), failures
+    with their tracebacks to ``OUT/failures.log``, as each run finishes."""
+    return OutcomeLog(lambda outcome: os.path.join(out, outcome["scenario"], OUTCOME_LOG),
+                      os.path.join(out, "failures.log"), os.path.join(out, "*", OUTCOME_LOG))
 
 
 def read_outcomes(path: str) -> List[Dict[str, Any]]:
-    rows = []
-    if os.path.isfile(path):
-        with open(path) as stream:
-            for line in stream:
-                if line.strip():
-                    rows.append(json.loads(line))
-    return rows
+    return read_outcome_log(path)
 
 
 # ---- report ----------------------------------------------------------------------------------------------
@@ -197,14 +218,12 @@ def paper_comparison(summaries: Sequence[GroupSummary]) -> str:
             if reference is not None:
                 rows.append(["", method_label(s.planner) + " (paper)"] + list(paper_cells(reference)))
         if rows:
-            lines = ["| " + " | ".join(PAPER_COLUMNS) + " |", "|" + "---|" * len(PAPER_COLUMNS)]
-            lines += ["| " + " | ".join(r) + " |" for r in rows]
-            blocks.append("**%s**\n\n%s" % (MODEL_TITLES.get(model, model), "\n".join(lines)))
+            blocks.append("**%s**\n\n%s" % (MODEL_TITLES.get(model, model), markdown_table(PAPER_COLUMNS, rows)))
     return "\n\n".join(blocks)
 
 
 def shape_checks(summaries: Sequence[GroupSummary], margin: float) -> List[str]:
-    """The expected shape of issue 7, one line per check with its measured values."""
+    """The expected shape of the comparison (the paper's findings), one line per check with its measured values."""
     lines = []
     dra = [s for s in summaries if s.planner == "dra_mppi"]
     if dra:
@@ -233,7 +252,7 @@ def runner_agreement(scores: Sequence[RunScore], out: str) -> Tuple[int, List[st
     """Compare the scorer's outcome with the runner's own (``outcomes.jsonl``): (runs compared, mismatches)."""
     runner: Dict[str, Dict[str, Any]] = {}
     for scenario in {s.scenario for s in scores if not s.failed}:
-        for row in read_outcomes(os.path.join(out, scenario, "outcomes.jsonl")):
+        for row in read_outcomes(os.path.join(out, scenario, OUTCOME_LOG)):
             runner[os.path.abspath(row.get("bag_path", ""))] = row
     compared, mismatches = 0, []
     for s in scores:
@@ -320,7 +339,7 @@ def write_report(
         "",
         paper_comparison(summaries) or "No rows.",
         "",
-        "## Expected shape (issue 7)",
+        "## Expected shape",
         "",
         "\n".join(shape_checks(summaries, float(settings["clear_margin"]))) or "No DRA-MPPI runs.",
         "",
@@ -404,13 +423,41 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                     raise ConfigError("planners: %r is not one of %s" % (planner, ", ".join(PLANNER_CHOICES)))
                 for _, scenario in scenarios:  # fail fast on a bad planner config, before any process starts
                     planner_config_for(scenario, planner_config, planner, None)
-    except (ConfigError, FileNotFoundError) as exc:
+            check_output_dir(config["out"], "--out")
+        check_output_file(config["results"], "--results")
+        check_output_dir(config["plots"], "--plots")
+    except (ConfigError, FileNotFoundError, OutputPathError) as exc:
         print("run_paper_experiments: error: %s" % exc, file=sys.stderr)
         return 2
+    try:
+        return campaign(args, argv, config, scenarios, planner_config, scoring_config, jobs)
+    except Interrupted as exc:
+        print("run_paper_experiments: %s (--skip-existing resumes)" % exc.message(os.path.join(
+            config["out"], "*", OUTCOME_LOG)), file=sys.stderr)
+        return INTERRUPTED_STATUS
+    except KeyboardInterrupt:
+        print("run_paper_experiments: interrupted (finished runs are in %s; --skip-existing resumes)"
+              % os.path.join(config["out"], "*", OUTCOME_LOG), file=sys.stderr)
+        return INTERRUPTED_STATUS
 
+
+def campaign(args: argparse.Namespace, argv: Sequence[str], config: Dict[str, Any],
+             scenarios: Sequence[Tuple[str, Scenario]], planner_config: str, scoring_config: Dict[str, Any],
+             jobs: int) -> int:
+    """Steps 1 and 2 of the module docstring for validated settings; returns the exit status."""
+    resume = args.skip_existing and not args.score_only
+    existing: Dict[str, RunScore] = {}
+    if resume:  # every bag a resume would reuse is checked by the scorer first
+        every = [t["bag_path"] for t in campaign_tasks(scenarios, config["planners"], config["runs"], config["out"],
+                                                       config["seed"], planner_config)]
+        existing = check_existing(every, scoring_config, jobs=jobs, progress=not args.no_progress)
+        for path, score in existing.items():
+            if score.failed:
+                print("run_paper_experiments: run again, the scorer rejects the bag there [%s]: %s (kept as %s)"
+                      % (score.error_kind, score.error, os.path.basename(path) + REJECTED_SUFFIX), file=sys.stderr)
     tasks, expected, skipped = plan_tasks(scenarios, config["planners"], config["runs"], config["out"],
-                                          config["seed"], planner_config,
-                                          args.skip_existing and not args.score_only)
+                                          config["seed"], planner_config, resume, existing)
+    reused = {path: score for path, score in existing.items() if not score.failed}
     run_seconds = 0.0
     outcomes: List[Dict[str, Any]] = []
     if not args.score_only:
@@ -420,13 +467,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               % (len(expected), len(scenarios), len(config["planners"]), config["runs"], skipped, len(tasks), jobs,
                  format_duration(estimate), config["seconds_per_run"]), file=sys.stderr)
         began = time.perf_counter()
-        outcomes = run_tasks(tasks, jobs, progress=not args.no_progress)
+        outcomes = run_tasks(tasks, jobs, progress=not args.no_progress, log=outcome_log(config["out"]))
         run_seconds = time.perf_counter() - began
-        write_run_logs(config["out"], outcomes)
     failed_runs = [o for o in outcomes if o["outcome"] == "failed"]
 
     began = time.perf_counter()
-    scores = score_bags(expected, scoring_config, jobs=jobs, progress=not args.no_progress)
+    fresh = [p for p in expected if p not in reused]  # the reused bags were scored by the resume check
+    scored = dict(zip(fresh, score_bags(fresh, scoring_config, jobs=jobs, progress=not args.no_progress)))
+    scores = [reused[p] if p in reused else scored[p] for p in expected]
     score_seconds = time.perf_counter() - began
     summaries = summarize(scores, config["planners"])
     settings = dict(

@@ -162,20 +162,30 @@ class MessageFactory:
         return self.T["std_msgs/msg/String"](data=text)
 
 
+#: Suffix of a bag while it is written (as ``rosbag record`` names it); the final name comes with :meth:`close`.
+ACTIVE_SUFFIX = ".active"
+
+
 class RunRecorder:
     """Records one run to ``path`` (a ``.bag``) with the contract's topics.
 
     Times ``t`` are seconds of the run's clock (simulated time); message header stamps and bag
     receive times are both ``t``. Use as a context manager, or call :meth:`close`.
+
+    Until it is closed the bag is ``path + ".active"`` (:attr:`active_path`), so a partial bag (a crash, a
+    killed process) never carries the final name; ``close()`` renames it to ``path`` (replacing an earlier
+    bag there), ``close(complete=False)`` (and leaving the ``with`` block by an exception) keeps the
+    ``.active`` name.
     """
 
     def __init__(self, path: str, topics: Iterable[str] = EVALUATION_TOPICS, typestore=None) -> None:
         self.path = os.fspath(path)
-        if os.path.exists(self.path):
-            os.remove(self.path)  # rosbags refuses to overwrite
+        self.active_path = self.path + ACTIVE_SUFFIX
+        if os.path.exists(self.active_path):
+            os.remove(self.active_path)  # a stale partial bag; rosbags refuses to overwrite
         self.msgs = MessageFactory(typestore)
         self.store = self.msgs.store
-        self._writer = Writer(self.path)
+        self._writer = Writer(self.active_path)
         self._writer.open()
         self._connections: Dict[str, Any] = {}  # topic -> (connection, rosbags type name)
         for topic in topics:
@@ -217,13 +227,17 @@ class RunRecorder:
     def plan(self, t: float, states: np.ndarray, frame_id: str = "odom") -> None:
         self.write("/planner/plan", t, self.msgs.path(t, states, frame_id))
 
-    def close(self) -> None:
+    def close(self, complete: bool = True) -> None:
+        """Close the bag (writes its index); ``complete``: rename it to :attr:`path`, else it stays
+        :attr:`active_path`."""
         if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+            writer, self._writer = self._writer, None
+            writer.close()
+            if complete:
+                os.replace(self.active_path, self.path)
 
     def __enter__(self) -> RunRecorder:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(complete=exc_type is None)

@@ -173,7 +173,8 @@ def run_episode(
     ``planner_config``: path or mapping (None: ``config/planner.yaml``); ``planner`` / ``estimator``
     override its variant and risk estimator. ``seed`` (None: the scenario's) seeds the world.
     ``record_compute_time=False`` writes 0 as the planner's compute time, the only wall-clock value a bag
-    holds (the bag is then a pure function of its inputs). Raises on any error (the bag is closed).
+    holds (the bag is then a pure function of its inputs). The bag is ``bag_path + ".active"`` while the run
+    goes on, renamed to ``bag_path`` at its end. Raises on any error (the bag is closed, named ``.active``).
     """
     wall_start = time.perf_counter()
     if not isinstance(scenario, Scenario):
@@ -205,6 +206,7 @@ def run_episode(
     command = (0.0, 0.0)
     compute_times = []
     recorder = RunRecorder(os.fspath(bag_path)) if bag_path else _NoRecorder()
+    complete = False
     try:
         recorder.scenario(0.0, recorded.to_yaml())
         for k in range(last_step + 1):
@@ -237,8 +239,9 @@ def run_episode(
                 recorder.status(t, status_fields(result, t, record_compute_time), frame)
                 recorder.plan(t, result.states, frame)
             world.advance(command)
+        complete = True
     finally:
-        recorder.close()
+        recorder.close(complete=complete)  # a run that raised leaves BAG.active, never a partial BAG
     outcome.min_clearance = world.min_clearance
     outcome.collided_ids = list(world.collided_ids)
     if world.first_collision is not None:

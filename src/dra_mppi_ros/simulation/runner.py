@@ -6,12 +6,15 @@ Usage::
                     --runs 100 --seed 0 --out results/bags --jobs 2
 
 Run ``i`` (``first_run <= i < first_run + runs``) uses seed ``seed + i`` and writes
-``OUT/<scenario>_<planner>_<i:03d>.bag``. Runs go to a pool of ``jobs`` processes (``spawn``, one torch
-thread each); a tqdm bar shows progress. A run that raises is recorded as failed: its error and
-traceback are appended to ``OUT/failures.log``, its partial bag is renamed ``*.bag.failed``, and the
-other runs go on. Every run's outcome (see :class:`~.closed_loop.EpisodeOutcome`) is kept in
-``OUT/<scenario>_<planner>_outcomes.jsonl``; one summary line is printed at the end. Exit status: 0 when
-every run finished, 1 when any failed, 2 for a bad command line or configuration.
+``OUT/<scenario>_<planner>_<i:03d>.bag``, named ``*.bag.active`` until the run ends (a bag under the final
+name is always complete). Runs go to a pool of ``jobs`` processes (``spawn``, one torch thread each); a tqdm
+bar shows progress. A run that raises is recorded as failed: its error and traceback are appended to
+``OUT/failures.log``, its partial bag is renamed ``*.bag.failed``, and the other runs go on. Each run's
+outcome (see :class:`~.closed_loop.EpisodeOutcome`) is appended to ``OUT/<scenario>_<planner>_outcomes.jsonl``
+as the run finishes, flushed and fsync'ed, so a killed campaign loses no finished run; at the end the file
+holds one line per run index, sorted. One summary line is printed at the end. Ctrl-C terminates the workers
+and prints ``interrupted: N of M runs finished, outcomes in ...``. Exit status: 0 when every run finished,
+1 when any failed, 2 for a bad command line, configuration or output folder, 130 when interrupted.
 """
 
 from __future__ import annotations
@@ -21,11 +24,15 @@ import datetime
 import json
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import traceback
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Sequence
 
 from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.output_paths import OutputPathError, check_output_dir
+from dra_mppi_ros.recording.writer import ACTIVE_SUFFIX
 from dra_mppi_ros.simulation.closed_loop import EpisodeOutcome, planner_config_for, run_episode
 from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.scenario import Scenario
@@ -34,8 +41,16 @@ PLANNER_CHOICES = ("dra_mppi", "vanilla_mppi")
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
+#: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it).
+INTERRUPTED_STATUS = 130
+
+
 def bag_name(scenario: str, planner: str, index: int) -> str:
     return "%s_%s_%03d.bag" % (scenario, planner, index)
+
+
+def outcome_log_name(scenario: str, planner: str) -> str:
+    return "%s_%s_outcomes.jsonl" % (scenario, planner)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -77,45 +92,158 @@ def run_task(task: Dict[str, Any]) -> Dict[str, Any]:
         failed = EpisodeOutcome(scenario=task["scenario"]["name"], planner=task["planner"], seed=task["seed"],
                                 index=task["index"], bag_path=task["bag_path"], outcome="failed",
                                 error="%s: %s" % (type(exc).__name__, exc), traceback=traceback.format_exc())
-        if os.path.exists(task["bag_path"]):
-            os.replace(task["bag_path"], task["bag_path"] + ".failed")
-            failed.bag_path = task["bag_path"] + ".failed"
+        for partial in (task["bag_path"] + ACTIVE_SUFFIX, task["bag_path"]):  # the recorder's, or the run's own
+            if os.path.exists(partial):
+                os.replace(partial, task["bag_path"] + ".failed")
+                failed.bag_path = task["bag_path"] + ".failed"
+                break
         return failed.as_dict()
 
 
-def _write_failures(out_dir: str, failures: List[Dict[str, Any]]) -> str:
-    path = os.path.join(out_dir, "failures.log")
-    if not failures:
-        return path
+def failure_entry(outcome: Dict[str, Any]) -> str:
+    """A failed run's block in ``failures.log``: a ``===`` line (time, scenario, planner, run, seed, error), then
+    its traceback."""
     now = datetime.datetime.now().isoformat(timespec="seconds")
-    with open(path, "a") as stream:
-        for f in failures:
-            stream.write("=== %s %s %s run %03d seed %d: %s\n%s\n"
-                         % (now, f["scenario"], f["planner"], f["index"], f["seed"], f["error"], f["traceback"]))
-    return path
+    return "=== %s %s %s run %03d seed %d: %s\n%s\n" % (now, outcome["scenario"], outcome["planner"],
+                                                        outcome["index"], outcome["seed"], outcome["error"],
+                                                        outcome.get("traceback", ""))
 
 
-def _write_outcomes(path: str, outcomes: List[Dict[str, Any]]) -> None:
-    """Merge ``outcomes`` into the JSON-lines file at ``path`` (one line per run index, sorted)."""
-    by_index: Dict[int, Dict[str, Any]] = {}
-    if os.path.exists(path):
-        with open(path) as stream:
-            for line in stream:
-                line = line.strip()
-                if line:
-                    row = json.loads(line)
-                    by_index[int(row["index"])] = row
-    for row in outcomes:
-        by_index[int(row["index"])] = row
-    with open(path, "w") as stream:
-        for index in sorted(by_index):
-            stream.write(json.dumps(by_index[index], sort_keys=True) + "\n")
+def _fsync_directory(directory: str) -> None:
+    try:
+        handle = os.open(directory, os.O_RDONLY)
+    except OSError:  # not supported here (e.g. some network file systems): the file's own fsync stands
+        return
+    try:
+        os.fsync(handle)
+    except OSError:
+        pass
+    finally:
+        os.close(handle)
 
 
-def run_tasks(tasks: List[Dict[str, Any]], jobs: int, progress: bool = True, desc: str = "runs"
-              ) -> List[Dict[str, Any]]:
+def append_durably(path: str, text: str) -> None:
+    """Append ``text`` to ``path`` in one write, flushed and fsync'ed (a killed process loses nothing written
+    before). A last line left without its newline by an earlier kill is terminated first, so the new text
+    starts on a line of its own."""
+    directory = os.path.dirname(os.path.abspath(path))
+    created = not os.path.exists(path)
+    with open(path, "ab") as stream:
+        data = text.encode("utf-8")
+        if not created and stream.tell() > 0:
+            with open(path, "rb") as previous:
+                previous.seek(-1, os.SEEK_END)
+                if previous.read(1) != b"\n":
+                    data = b"\n" + data
+        stream.write(data)
+        stream.flush()
+        os.fsync(stream.fileno())
+    if created:
+        _fsync_directory(directory)
+
+
+def read_outcome_log(path: str) -> List[Dict[str, Any]]:
+    """The outcome rows of a JSON-lines log in file order (several rows of one run: the last is the latest).
+    Lines that are not complete JSON objects (a write torn by a kill) are left out; a missing file is empty."""
+    rows: List[Dict[str, Any]] = []
+    if not os.path.isfile(path):
+        return rows
+    with open(path, "rb") as stream:
+        for line in stream:
+            if not line.endswith(b"\n"):
+                continue  # torn last line
+            try:
+                row = json.loads(line.decode("utf-8"))
+            except ValueError:
+                continue
+            if isinstance(row, dict) and "index" in row:
+                rows.append(row)
+    return rows
+
+
+def _run_key(row: Dict[str, Any]):
+    return (str(row.get("scenario", "")), str(row.get("planner", "")), int(row["index"]))
+
+
+def compact_outcome_log(path: str) -> None:
+    """Rewrite the log with the latest row of each run (scenario, planner, index), sorted; atomically (a
+    temporary file, fsync'ed, then renamed over the log)."""
+    latest = {_run_key(row): row for row in read_outcome_log(path)}
+    temporary = path + ".tmp"
+    with open(temporary, "w") as stream:
+        for key in sorted(latest):
+            stream.write(json.dumps(latest[key], sort_keys=True) + "\n")
+        stream.flush()
+        os.fsync(stream.fileno())
+    os.replace(temporary, path)
+    _fsync_directory(os.path.dirname(os.path.abspath(path)))
+
+
+class OutcomeLog:
+    """Where finished runs go as they finish: each outcome is appended to ``path_of(outcome)`` (JSON lines,
+    :func:`append_durably`) and a failed run's traceback to ``failures``; :meth:`compact` leaves one line per
+    run, sorted. ``where`` names the log(s) in messages."""
+
+    def __init__(self, path_of: Callable[[Dict[str, Any]], str], failures: str, where: str) -> None:
+        self.path_of = path_of
+        self.failures = failures
+        self.where = where
+        self.paths: List[str] = []
+
+    def append(self, outcome: Dict[str, Any]) -> None:
+        path = self.path_of(outcome)
+        if path not in self.paths:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+            self.paths.append(path)
+        append_durably(path, json.dumps(outcome, sort_keys=True) + "\n")
+        if outcome["outcome"] == "failed":
+            append_durably(self.failures, failure_entry(outcome))
+
+    def compact(self) -> None:
+        for path in self.paths:
+            compact_outcome_log(path)
+
+
+class Interrupted(Exception):
+    """Ctrl-C stopped :func:`run_tasks`; ``outcomes`` are the runs that had finished (all logged)."""
+
+    def __init__(self, outcomes: List[Dict[str, Any]], total: int) -> None:
+        super().__init__("interrupted: %d of %d runs finished" % (len(outcomes), total))
+        self.outcomes = outcomes
+        self.total = total
+
+    def message(self, where: str) -> str:
+        return "%s, outcomes in %s" % (self, where)
+
+
+def _init_pool_worker() -> None:
+    # Ctrl-C in a terminal signals the whole process group: the driver alone handles it (by terminating the
+    # pool), so workers never print KeyboardInterrupt tracebacks.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker()
+
+
+def _start_pool(jobs: int):
+    """A ``spawn`` pool of ``jobs`` workers that ignore SIGINT from their first instruction: SIGINT is ignored
+    while they are started (an ignored signal stays ignored across exec, and Python then installs no
+    KeyboardInterrupt handler), and again in the initializer (for workers the pool starts later)."""
+    context = multiprocessing.get_context("spawn")
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return context.Pool(jobs, initializer=_init_pool_worker)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def run_tasks(tasks: List[Dict[str, Any]], jobs: int, progress: bool = True, desc: str = "runs",
+              log: Optional[OutcomeLog] = None) -> List[Dict[str, Any]]:
     """Run ``tasks`` (:func:`run_task` dicts) in ``jobs`` spawned processes, one torch thread each, with a
-    progress bar; returns the outcome dicts in completion order. Ctrl-C terminates the workers."""
+    progress bar; returns the outcome dicts in completion order. Each outcome is appended to ``log`` as it
+    arrives; the log is compacted at the end. Ctrl-C (KeyboardInterrupt) terminates the workers, compacts the
+    log and raises :class:`Interrupted`."""
     from tqdm import tqdm
 
     outcomes: List[Dict[str, Any]] = []
@@ -131,16 +259,26 @@ def run_tasks(tasks: List[Dict[str, Any]], jobs: int, progress: bool = True, des
         else:
             for var in _THREAD_VARIABLES:  # read by torch / BLAS at import in the spawned workers
                 os.environ[var] = "1"
-            pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker)
+            pool = _start_pool(jobs)
             results = pool.imap_unordered(run_task, tasks)
         for result in results:
             outcomes.append(result)
+            if log is not None:
+                log.append(result)
             bar.update(1)
             bar.set_postfix({k: sum(1 for o in outcomes if o["outcome"] == k)
                              for k in ("success", "collision", "timeout", "failed")}, refresh=False)
         if pool is not None:
             pool.close()
             pool.join()
+    except KeyboardInterrupt:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        bar.close()
+        if log is not None:
+            log.compact()
+        raise Interrupted(outcomes, len(tasks)) from None
     except BaseException:
         if pool is not None:
             pool.terminate()
@@ -148,6 +286,8 @@ def run_tasks(tasks: List[Dict[str, Any]], jobs: int, progress: bool = True, des
         raise
     finally:
         bar.close()
+    if log is not None:
+        log.compact()
     return outcomes
 
 
@@ -179,6 +319,7 @@ def run_experiments(args: argparse.Namespace) -> int:
     base_seed = scenario.data["seed"] if args.seed is None else args.seed
     if base_seed < 0:
         raise ConfigError("--seed: must be >= 0, got %d" % base_seed)
+    check_output_dir(args.out, "--out")
     os.makedirs(args.out, exist_ok=True)
     name = scenario.data["name"]
     tasks = [
@@ -187,15 +328,22 @@ def run_experiments(args: argparse.Namespace) -> int:
              bag_path=os.path.join(args.out, bag_name(name, args.planner, i)))
         for i in range(args.first_run, args.first_run + args.runs)
     ]
-    outcomes = run_tasks(tasks, args.jobs, progress=not args.quiet, desc="%s %s" % (name, args.planner))
+    outcome_path = os.path.join(args.out, outcome_log_name(name, args.planner))
+    failures_path = os.path.join(args.out, "failures.log")
+    log = OutcomeLog(lambda outcome: outcome_path, failures_path, outcome_path)
+    try:
+        outcomes = run_tasks(tasks, args.jobs, progress=not args.quiet, desc="%s %s" % (name, args.planner),
+                             log=log)
+    except Interrupted as exc:
+        print("run_experiments: %s" % exc.message(log.where), file=sys.stderr)
+        return INTERRUPTED_STATUS
     outcomes.sort(key=lambda o: o["index"])
     failures = [o for o in outcomes if o["outcome"] == "failed"]
-    log = _write_failures(args.out, failures)
-    _write_outcomes(os.path.join(args.out, "%s_%s_outcomes.jsonl" % (name, args.planner)), outcomes)
     print(summary_line(name, args.planner, outcomes))
     if failures:
         print("%d of %d runs failed (first: run %03d, %s); tracebacks in %s"
-              % (len(failures), len(outcomes), failures[0]["index"], failures[0]["error"], log), file=sys.stderr)
+              % (len(failures), len(outcomes), failures[0]["index"], failures[0]["error"], failures_path),
+              file=sys.stderr)
         return 1
     return 0
 
@@ -204,6 +352,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return run_experiments(args)
-    except (ConfigError, FileNotFoundError) as exc:
+    except (ConfigError, FileNotFoundError, OutputPathError) as exc:
         print("run_experiments: error: %s" % exc, file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before the runs started
+        print("run_experiments: interrupted: no run started", file=sys.stderr)
+        return INTERRUPTED_STATUS
