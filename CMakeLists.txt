@@ -1,7 +1,7 @@
 cmake_minimum_required(VERSION 3.0.2)
 project(dra_mppi_ros)
 
-find_package(catkin REQUIRED COMPONENTS geometry_msgs message_generation std_msgs)
+find_package(catkin REQUIRED COMPONENTS dynamic_reconfigure geometry_msgs message_generation std_msgs)
 
 catkin_python_setup()
 
@@ -16,7 +16,10 @@ add_message_files(
 
 generate_messages(DEPENDENCIES geometry_msgs std_msgs)
 
-catkin_package(CATKIN_DEPENDS geometry_msgs message_runtime std_msgs)
+# Live tuning of the planner (dra_mppi_ros.cfg.PlannerConfig for dynamic_reconfigure's server).
+generate_dynamic_reconfigure_options(cfg/Planner.cfg)
+
+catkin_package(CATKIN_DEPENDS dynamic_reconfigure geometry_msgs message_runtime std_msgs)
 
 # Executables: thin wrappers around dra_mppi_ros. catkin writes relay scripts into devel/ and
 # install/ whose shebang is the configured PYTHON_EXECUTABLE (the venv with torch).

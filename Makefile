@@ -13,8 +13,8 @@ WS       := $(ROOT)/build/ws
 DEVEL    := $(WS)/devel
 STAMPS   := $(ROOT)/build/stamps
 ROSENV   := source $(DEVEL)/setup.bash
-PKG_PARTS := package.xml CMakeLists.txt setup.py msg scripts src config launch rviz test README.md
-PKG_SRCS := package.xml CMakeLists.txt setup.py $(wildcard msg/*.msg) $(wildcard scripts/*)
+PKG_PARTS := package.xml CMakeLists.txt setup.py msg cfg scripts src config launch rviz test README.md
+PKG_SRCS := package.xml CMakeLists.txt setup.py $(wildcard msg/*.msg) $(wildcard cfg/*.cfg) $(wildcard scripts/*)
 export PYTHONDONTWRITEBYTECODE := 1
 
 .PHONY: help setup system-packages test lint unit demo experiments benchmark clean

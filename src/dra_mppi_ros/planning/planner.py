@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Any, Callable, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import torch
@@ -131,6 +131,56 @@ class MppiPlanner:
         self._reach += cfg["agents"]["relevance_margin"]
         self._warm = torch.zeros((self.horizon, 2), dtype=self.dtype, device=self.device)
         self.steps = 0
+
+    # ------------------------------------------------------------------ live tuning
+    #: What a running planner can change between steps (:meth:`retune`): name -> key path in the config.
+    LIVE_KEYS = {
+        "risk_threshold": ("risk_threshold",),
+        "risk_soft": ("cost", "risk_soft"),
+        "risk_hard": ("cost", "risk_hard"),
+        "v_ref": ("cost", "v_ref"),
+        "estimator": ("estimator",),
+    }
+
+    def live_values(self) -> Dict[str, Any]:
+        """The current values of :attr:`LIVE_KEYS` (``estimator``: the one running, "" for vanilla MPPI)."""
+        out = {}
+        for name, path in self.LIVE_KEYS.items():
+            value: Any = self.config
+            for key in path:
+                value = value[key]
+            out[name] = value
+        if self.estimator_name:
+            out["estimator"] = self.estimator_name
+        elif out["estimator"] is None:  # vanilla MPPI runs none: report what dra_mppi would run
+            from dra_mppi_ros import risk
+
+            out["estimator"] = risk.DEFAULT_METHOD
+        return out
+
+    def retune(self, changes: Mapping[str, Any]) -> Dict[str, Any]:
+        """Apply ``changes`` (names of :attr:`LIVE_KEYS` -> values) between two steps, validated by the planner
+        schema exactly like the YAML. A rejected value raises :class:`ConfigError` naming the key and changes
+        nothing. Returns :meth:`live_values` after the change."""
+        unknown = sorted(set(changes) - set(self.LIVE_KEYS))
+        if unknown:
+            raise ConfigError("live tuning: unknown key(s) %s (tunable: %s)" % (
+                ", ".join(repr(k) for k in unknown), ", ".join(self.LIVE_KEYS)))
+        overrides: Dict[str, Any] = {}
+        for name, value in changes.items():
+            path = self.LIVE_KEYS[name]
+            node = overrides
+            for key in path[:-1]:
+                node = node.setdefault(key, {})
+            node[path[-1]] = value
+        cfg = validate_planner_config(merge_config(self.config, overrides), source="live tuning")
+        self._apply_live(cfg)
+        return self.live_values()
+
+    def _apply_live(self, cfg: Dict[str, Any]) -> None:
+        self.config = cfg
+        self.threshold = cfg["risk_threshold"]
+        self.weights = cfg["cost"]
 
     # ------------------------------------------------------------------ set-up
     @classmethod
@@ -401,12 +451,20 @@ class DraMppiPlanner(MppiPlanner):
     def __init__(self, config: Optional[Mapping[str, Any]] = None,
                  estimator_factory: Optional[EstimatorFactory] = None) -> None:
         super().__init__(config)
-        method = self.config["estimator"]
-        plan_method = self.config["plan_estimator"]
+        self._custom_factory = estimator_factory is not None
         if estimator_factory is None:
             from dra_mppi_ros import risk
 
             estimator_factory = risk.make_estimator
+        self._factory = estimator_factory
+        self.method, self.plan_method, self.estimator, self.plan_estimator = self._estimators(self.config)
+
+    def _estimators(self, cfg: Mapping[str, Any]):
+        """``(method, plan_method, estimator, plan_estimator)`` for ``cfg``; an unknown name raises ConfigError."""
+        method, plan_method = cfg["estimator"], cfg["plan_estimator"]
+        if not self._custom_factory:
+            from dra_mppi_ros import risk
+
             method = risk.DEFAULT_METHOD if method is None else method
             plan_method = method if plan_method is None else plan_method
             for key, name in (("estimator", method), ("plan_estimator", plan_method)):
@@ -417,11 +475,18 @@ class DraMppiPlanner(MppiPlanner):
         else:
             method = "custom" if method is None else method
             plan_method = method
-        self.method = method
-        self.plan_method = plan_method
-        options = dict(n_mc=self.config["n_mc"], seed=self.config["seed"])
-        self.estimator = _build_estimator(estimator_factory, method, self.device, self.dtype, options)
-        self.plan_estimator = _build_estimator(estimator_factory, plan_method, self.device, self.dtype, options)
+        options = dict(n_mc=cfg["n_mc"], seed=cfg["seed"])
+        reuse = getattr(self, "method", None), getattr(self, "plan_method", None)
+        estimator = self.estimator if reuse[0] == method else _build_estimator(
+            self._factory, method, self.device, self.dtype, options)
+        plan_estimator = self.plan_estimator if reuse[1] == plan_method else _build_estimator(
+            self._factory, plan_method, self.device, self.dtype, options)
+        return method, plan_method, estimator, plan_estimator
+
+    def _apply_live(self, cfg: Mapping[str, Any]) -> None:
+        estimators = self._estimators(cfg)  # may raise: nothing has changed yet
+        super()._apply_live(cfg)
+        self.method, self.plan_method, self.estimator, self.plan_estimator = estimators
 
     @property
     def estimator_name(self) -> str:

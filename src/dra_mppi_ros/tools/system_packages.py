@@ -36,6 +36,8 @@ REQUIRED_PACKAGES = (
     "python3-visualization-msgs",
     "python3-tf2-msgs",
     "python3-tf2-ros",
+    "python3-dynamic-reconfigure",
+    "libdynamic-reconfigure-config-init-mutex-dev",
     "python3-venv",
     "g++",
     "make",
