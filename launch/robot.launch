@@ -4,6 +4,8 @@
 
     roslaunch dra_mppi_ros robot.launch detections:=/mocap/pedestrians labelled:=true cmd_vel:=/jackal/cmd_vel
 
+  Topic names are relative: inside <group ns="robot1"> the whole stack uses /robot1/odom, /robot1/cmd_vel, ...
+
   In:  odometry (nav_msgs/Odometry) on $(arg odom), pedestrian detections on $(arg detections):
        geometry_msgs/PoseArray (labelled:=false, a people detector) or dra_mppi_ros/AgentArray with ids
        (labelled:=true, motion capture); in any frame tf2 can transform into the planning frame $(arg frame_id).
@@ -15,11 +17,11 @@
   clears its private parameters first, so parameters left by an earlier launch are never reused.
 -->
 <launch>
-  <arg name="detections" default="/pedestrians/detections" doc="topic of the detections (mocap poses)"/>
+  <arg name="detections" default="pedestrians/detections" doc="topic of the detections (mocap poses)"/>
   <arg name="labelled" default="false" doc="detections are dra_mppi_ros/AgentArray with ids (mocap)"/>
-  <arg name="odom" default="/odom" doc="robot odometry"/>
-  <arg name="cmd_vel" default="/cmd_vel" doc="where the velocity set-point goes"/>
-  <arg name="reference_topic" default="/reference_path" doc="nav_msgs/Path replacing the configured path"/>
+  <arg name="odom" default="odom" doc="robot odometry"/>
+  <arg name="cmd_vel" default="cmd_vel" doc="where the velocity set-point goes"/>
+  <arg name="reference_topic" default="reference_path" doc="nav_msgs/Path replacing the configured path"/>
   <arg name="frame_id" default="odom" doc="planning frame of odometry, detections and path"/>
   <arg name="planner" default="dra_mppi" doc="dra_mppi | vanilla_mppi"/>
   <arg name="predictor" default="constant_velocity" doc="constant_velocity | markov_chain"/>
@@ -34,7 +36,7 @@
 
   <node pkg="dra_mppi_ros" type="tracker_node" name="tracker" required="true" clear_params="true"
         output="$(arg output)">
-    <remap from="/pedestrians/detections" to="$(arg detections)"/>
+    <remap from="pedestrians/detections" to="$(arg detections)"/>
     <param name="config_file" value="$(arg tracker_config)"/>
     <param name="input" value="labelled" if="$(arg labelled)"/>
     <param name="input" value="unlabelled" unless="$(arg labelled)"/>
@@ -49,8 +51,8 @@
 
   <node pkg="dra_mppi_ros" type="planner_node" name="planner" required="true" clear_params="true"
         output="$(arg output)">
-    <remap from="/odom" to="$(arg odom)"/>
-    <remap from="/cmd_vel" to="$(arg cmd_vel)"/>
+    <remap from="odom" to="$(arg odom)"/>
+    <remap from="cmd_vel" to="$(arg cmd_vel)"/>
     <param name="config_file" value="$(arg planner_config)"/>
     <param name="config/planner" value="$(arg planner)"/>
     <param name="reference_topic" value="$(arg reference_topic)"/>
