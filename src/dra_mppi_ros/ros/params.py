@@ -84,7 +84,7 @@ def core_config(params: Mapping[str, Any], validate: Callable[[Mapping[str, Any]
             from None
 
 
-def wait_for_scenario(timeout: float, topic: str = "/scenario") -> Scenario:
+def wait_for_scenario(timeout: float, topic: str = "scenario") -> Scenario:
     """The latched scenario (YAML on ``topic``), waiting up to ``timeout`` wall seconds."""
     try:
         msg = rospy.wait_for_message(topic, String, timeout=timeout)

@@ -65,8 +65,8 @@ SIMULATOR_NODE_SCHEMA = Schema(
         "time_offset": Field("float", 1.0, "ROS time of the first step with use_sim_time (s; 0 is 'unset' in ROS)",
                              minimum=0.0),
         "shutdown_on_finish": Field("bool", True, "exit when the run ends (ends a launch where required=true)"),
-        "wait_for": Field("list", [], "topics (\"/topic\" or \"/topic=N\") that need N >= 1 connections to start",
-                          item="str"),
+        "wait_for": Field("list", [], "topics (\"topic\" or \"topic=N\", relative: in the node's namespace) "
+                          "that need N >= 1 connections to start", item="str"),
         "start_timeout": Field("float", 60.0, "wall seconds to wait for wait_for before starting anyway",
                                minimum=0.0),
         "publish_tf": Field("bool", True, "publish odom -> base_link on /tf"),
@@ -85,8 +85,8 @@ def parse_wait_for(entries: List[str]) -> List[Tuple[str, int]]:
             n = int(count) if count else 1
         except ValueError:
             n = 0
-        if not topic.startswith("/") or n < 1:
-            raise ConfigError("wait_for: %r is not '/topic' or '/topic=N' with N >= 1" % entry)
+        if not topic or n < 1:
+            raise ConfigError("wait_for: %r is not 'topic' or 'topic=N' with N >= 1" % entry)
         out.append((topic, n))
     return out
 
@@ -121,14 +121,14 @@ class SimulatorNode:
         self._lock = threading.Lock()
 
         self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=10) if self.sim_time else None
-        self.scenario_pub = rospy.Publisher("/scenario", String, queue_size=1, latch=True)
-        self.odom_pub = rospy.Publisher("/odom", Odometry, queue_size=10)
+        self.scenario_pub = rospy.Publisher("scenario", String, queue_size=1, latch=True)
+        self.odom_pub = rospy.Publisher("odom", Odometry, queue_size=10)
         self.tf_pub = rospy.Publisher("/tf", TFMessage, queue_size=10) if params["publish_tf"] else None
-        self.truth_pub = rospy.Publisher("/pedestrians/ground_truth", AgentArray, queue_size=10)
+        self.truth_pub = rospy.Publisher("pedestrians/ground_truth", AgentArray, queue_size=10)
         detection_type = AgentArray if self.world.labelled else PoseArray
-        self.detection_pub = rospy.Publisher("/pedestrians/detections", detection_type, queue_size=10)
-        self.marker_pub = rospy.Publisher("/simulator/markers", MarkerArray, queue_size=1)
-        self.cmd_sub = rospy.Subscriber("/cmd_vel", Twist, self._cmd_vel, queue_size=1)
+        self.detection_pub = rospy.Publisher("pedestrians/detections", detection_type, queue_size=10)
+        self.marker_pub = rospy.Publisher("simulator/markers", MarkerArray, queue_size=1)
+        self.cmd_sub = rospy.Subscriber("cmd_vel", Twist, self._cmd_vel, queue_size=1)
         for topic, _ in self.wait_for:
             self._connections(topic)  # an unknown topic is a configuration error, before any waiting
         self.scenario_pub.publish(conversions.string(self.recorded.to_yaml()))
@@ -152,6 +152,7 @@ class SimulatorNode:
 
     # -- start ----------------------------------------------------------------------------------------
     def _connections(self, topic: str) -> int:
+        topic = rospy.resolve_name(topic)  # relative names: in the node's namespace
         if topic == self.cmd_sub.resolved_name:
             return self.cmd_sub.get_num_connections()
         for pub in (self.odom_pub, self.truth_pub, self.detection_pub, self.tf_pub, self.scenario_pub,
