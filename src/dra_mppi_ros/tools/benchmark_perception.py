@@ -1,6 +1,6 @@
 """``rosrun dra_mppi_ros benchmark_perception``: time the tracker and the predictors, one JSON line each.
 
-Budgets (issue 5): a tracker update with 20 pedestrians ≤ 2 ms (labelled and unlabelled); a
+Budgets: a tracker update with 20 pedestrians ≤ 2 ms (labelled and unlabelled); a
 prediction of 12 pedestrians × 4 modes × 20 steps ≤ 2 ms. Each line holds the median, 95th percentile
 and maximum time per call in milliseconds and whether the median is within the budget.
 """
