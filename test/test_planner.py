@@ -17,11 +17,10 @@ from dra_mppi_ros.planning import (
     PLANNER_SCHEMA,
     STATUS_BRAKING,
     STATUS_GOAL_REACHED,
-    DraMppiPlanner,
     MppiPlanner,
-    VanillaMppiPlanner,
     make_planner,
     merge_config,
+    planner_from_yaml,
 )
 from dra_mppi_ros.risk import joint_collision_probability
 from dra_mppi_ros.types import MixturePrediction
@@ -116,9 +115,14 @@ def test_unknown_and_bad_keys_raise_config_error():
 
 
 def test_factory_and_from_yaml_pick_the_variant():
-    assert isinstance(MppiPlanner.from_yaml(PLANNER_YAML, {"device": "cpu"}), DraMppiPlanner)
-    vanilla = MppiPlanner.from_yaml(PLANNER_YAML, {"planner": "vanilla_mppi", "device": "cpu"})
-    assert isinstance(vanilla, VanillaMppiPlanner) and vanilla.estimator_name == ""
+    dra = planner_from_yaml(PLANNER_YAML, {"device": "cpu"})
+    assert dra.name == "dra_mppi" and dra.estimator_name == "exact"
+    assert [c.name for c in dra.critics] == ["tracking", "speed", "rotation", "overspeed", "walls", "risk"]
+    vanilla = planner_from_yaml(PLANNER_YAML, {"planner": "vanilla_mppi", "device": "cpu"})
+    assert vanilla.name == "vanilla_mppi" and vanilla.estimator_name == ""
+    assert [c.name for c in vanilla.critics][-1] == "proximity"
+    with pytest.raises(ConfigError, match="planner.yaml.*planner: 'frenet' is not one of"):
+        planner_from_yaml(PLANNER_YAML, {"planner": "frenet"})
 
 
 # ---------------------------------------------------------------------------------------------- behaviour

@@ -29,7 +29,8 @@ def test_retune_applies_valid_values_and_rejects_invalid_ones_changing_nothing(p
                                      "v_ref": 2.0, "estimator": "exact"}
     values = planner.retune({"risk_threshold": 0.1, "v_ref": 1.5, "estimator": "grid"})
     assert values["risk_threshold"] == planner.threshold == 0.1 and planner.weights["v_ref"] == 1.5
-    assert planner.estimator_name == "grid" and type(planner.estimator).__name__ == "GridEstimator"
+    risk = next(c for c in planner.critics if c.name == "risk")
+    assert planner.estimator_name == "grid" and type(risk.estimator).__name__ == "GridEstimator"
     before = planner.live_values()
     for bad, key in (({"risk_threshold": -0.5}, "risk_threshold"), ({"estimator": "magic"}, "estimator"),
                      ({"v_ref": 1.0, "risk_soft": -1.0}, "risk_soft"), ({"sigma": 0.1}, "sigma")):

@@ -124,3 +124,16 @@ class MixturePrediction:
 STATE_X, STATE_Y, STATE_PSI, STATE_V, STATE_OMEGA = range(5)
 #: Index names of the control vector ``[a, alpha]`` (m/s², rad/s²).
 CONTROL_A, CONTROL_ALPHA = range(2)
+
+
+def check_state(state: Sequence[float]) -> np.ndarray:
+    """A robot state as a float array [5] ``[x, y, psi, v, omega]``; ``ValueError`` when it is not 5 finite numbers."""
+    try:
+        arr = np.asarray(state, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError("robot state must be 5 numbers [x, y, psi, v, omega], got %r" % (state,)) from None
+    if arr.shape != (5,):
+        raise ValueError("robot state must be [x, y, psi, v, omega] (5 values), got %d values" % arr.size)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("robot state must be finite, got %s" % (arr.tolist(),))
+    return arr

@@ -1,8 +1,10 @@
-"""MPPI planning: cost terms, the MPPI update, the DRA-MPPI and vanilla MPPI planners, their config.
+"""Planning: the planner protocol and registry, the MPPI core with its critics, DRA-MPPI and vanilla MPPI.
 
-Entry points: :func:`make_planner` (from a config mapping), :meth:`MppiPlanner.from_yaml`, and
-:meth:`MppiPlanner.plan` once per control period (``set_reference_path``, ``set_boundary``, ``reset``,
-``brake_command`` around it).
+Entry points: :func:`make_planner` (from a config mapping; the planner named by ``planner``),
+:func:`planner_from_yaml`, and ``plan(state, prediction, now)`` once per control period
+(``set_reference_path``, ``set_boundary``, ``reset``, ``brake_command`` around it). A new planner is one
+module plus one :func:`register_planner` line (:mod:`.registry`); DRA-MPPI and vanilla MPPI are the MPPI
+core (:mod:`.planner`) with two critic lists (:mod:`.critics`, :data:`MPPI_VARIANTS`).
 
 Choices beyond the paper (each a config switch; see ``config/planner.yaml``):
 
@@ -23,15 +25,19 @@ Choices beyond the paper (each a config switch; see ``config/planner.yaml``):
 from __future__ import annotations
 
 from dra_mppi_ros.planning.config import PLANNER_SCHEMA, merge_config, validate_planner_config
-from dra_mppi_ros.planning.planner import (
-    PLANNERS,
-    DraMppiPlanner,
-    MppiPlanner,
-    VanillaMppiPlanner,
-    make_planner,
-    resolve_device,
-)
+from dra_mppi_ros.planning.device import resolve_device
+from dra_mppi_ros.planning.planner import MppiPlanner
+from dra_mppi_ros.planning.protocol import Planner
 from dra_mppi_ros.planning.reference import ReferencePath
+from dra_mppi_ros.planning.registry import (
+    MPPI_VARIANTS,
+    PLANNERS,
+    estimator_name_for,
+    make_planner,
+    planner_from_yaml,
+    planner_names,
+    register_planner,
+)
 from dra_mppi_ros.planning.result import (
     STATUS_BRAKING,
     STATUS_ERROR,
@@ -42,10 +48,11 @@ from dra_mppi_ros.planning.result import (
 )
 
 __all__ = [
+    "MPPI_VARIANTS",
     "PLANNER_SCHEMA",
     "PLANNERS",
-    "DraMppiPlanner",
     "MppiPlanner",
+    "Planner",
     "PlanDiagnostics",
     "PlanResult",
     "ReferencePath",
@@ -53,9 +60,12 @@ __all__ = [
     "STATUS_ERROR",
     "STATUS_GOAL_REACHED",
     "STATUS_OK",
-    "VanillaMppiPlanner",
+    "estimator_name_for",
     "make_planner",
     "merge_config",
+    "planner_from_yaml",
+    "planner_names",
+    "register_planner",
     "resolve_device",
     "validate_planner_config",
 ]

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from dra_mppi_ros.planning.config import merge_config
-from dra_mppi_ros.planning.planner import make_planner
+from dra_mppi_ros.planning.registry import make_planner
 from dra_mppi_ros.types import MixturePrediction
 
 SCENES = ((4, 1), (8, 1), (12, 1), (8, 4))

@@ -129,7 +129,7 @@ AGENTS_SCHEMA = Schema(
 
 PLANNER_SCHEMA = Schema(
     {
-        "planner": Field("str", "dra_mppi", "planner variant", choices=("dra_mppi", "vanilla_mppi")),
+        "planner": Field("str", "dra_mppi", "planner (a name of dra_mppi_ros.planning.registry.PLANNERS)"),
         "estimator": Field("str", None, "risk estimator (dra_mppi.risk.METHODS; null: the risk package default)",
                            nullable=True),
         "plan_estimator": Field("str", "exact", "risk estimator for the applied plan's CP (diagnostics, fallback); "
@@ -173,6 +173,11 @@ def validate_planner_config(config: Optional[Mapping[str, Any]], source: str = "
     """Validate against :data:`PLANNER_SCHEMA`, then the cross-field rules; defaults filled in."""
     values = PLANNER_SCHEMA.validate(config or {}, source=source)
     prefix = (source + ": ") if source else ""
+    from dra_mppi_ros.planning.registry import PLANNERS  # the registry imports this module
+
+    if values["planner"] not in PLANNERS:
+        raise ConfigError("%splanner: %r is not one of %s" % (prefix, values["planner"],
+                                                              ", ".join(repr(name) for name in PLANNERS)))
     mppi = values["mppi"]
     if mppi["eta_min"] > mppi["eta_max"]:
         raise ConfigError("%smppi.eta_min (%r) exceeds mppi.eta_max (%r)" % (prefix, mppi["eta_min"], mppi["eta_max"]))

@@ -69,3 +69,17 @@ class PlanResult:
     @property
     def status(self) -> str:
         return self.diagnostics.status
+
+
+def braking_result(model, state: np.ndarray, horizon: int, dt: float, brake: bool,
+                   diagnostics: PlanDiagnostics) -> PlanResult:
+    """A result that stops the robot: the braking plan of ``model`` (a ``UnicycleModel``) from ``state``;
+    command zero (``brake=False``) or the set-point after one braking step."""
+    controls = model.brake_controls(state, horizon, dt)
+    states = [state]
+    for control in controls:
+        states.append(model.step(states[-1], control, dt))
+    states_np = np.stack(states)
+    command = states_np[1, [3, 4]].copy() if brake else np.zeros(2)  # (v, omega) columns of the state
+    return PlanResult(command=command, controls=controls, states=states_np, top_states=np.zeros((0, horizon + 1, 5)),
+                      top_costs=np.zeros(0), diagnostics=diagnostics)

@@ -37,6 +37,7 @@ T = 20, 4–12 pedestrians); costs are one CPU thread of the development machine
 
 from __future__ import annotations
 
+import inspect
 from typing import Any, Dict, Tuple, Union
 
 import torch
@@ -59,9 +60,18 @@ __all__ = [
     "METHODS",
     "RiskEstimator",
     "RiskInputError",
+    "estimator_options",
     "joint_collision_probability",
     "make_estimator",
 ]
+
+
+def estimator_options(method: str) -> Tuple[str, ...]:
+    """The construction options ``method``'s class takes besides ``device`` and ``dtype`` (its signature)."""
+    if method not in _CLASSES:
+        raise ValueError("unknown risk method %r; choose one of %s" % (method, ", ".join(METHODS)))
+    params = inspect.signature(_CLASSES[method].__init__).parameters
+    return tuple(name for name in params if name not in ("self", "device", "dtype"))
 
 
 def make_estimator(method: str = DEFAULT_METHOD, **options: Any) -> RiskEstimator:

@@ -142,7 +142,7 @@ def topic_counts(bag: str) -> Dict[str, int]:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="corridor_8_unimodal", help="config/scenarios/NAME.yaml")
-    parser.add_argument("--planner", default="dra_mppi", choices=("dra_mppi", "vanilla_mppi"))
+    parser.add_argument("--planner", default="dra_mppi", help="a registered planner (planning.planner_names())")
     parser.add_argument("--seed", type=int, default=-1, help="simulation seed (-1: the scenario's)")
     parser.add_argument("--real-time-factor", type=float, default=1.0,
                         help="simulated seconds per wall second (<1 gives a slow machine the planner's 5 Hz)")
@@ -168,6 +168,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     os.makedirs(logs, exist_ok=True)
     bag = os.path.abspath(args.bag) if args.bag else os.path.join(out, "%s_%s_%s.bag" % (args.scenario, args.planner,
                                                                                         stamp))
+    from dra_mppi_ros.planning import planner_names
+
+    if args.planner not in planner_names():
+        print("demo: --planner %r is not one of %s" % (args.planner, ", ".join(planner_names())), file=sys.stderr)
+        return 2
     bad = [a for a in args.launch_arg if ":=" not in a]
     if bad:
         print("demo: --launch-arg %r is not NAME:=VALUE" % bad[0], file=sys.stderr)

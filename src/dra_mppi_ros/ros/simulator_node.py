@@ -41,7 +41,7 @@ from visualization_msgs.msg import MarkerArray
 
 from dra_mppi_ros.configuration import ConfigError, Field, Schema
 from dra_mppi_ros.msg import AgentArray
-from dra_mppi_ros.planning.planner import estimator_name_for
+from dra_mppi_ros.planning import estimator_name_for
 from dra_mppi_ros.ros import conversions, markers
 from dra_mppi_ros.ros.params import node_parameters, package_config_file, run_node, use_sim_time
 from dra_mppi_ros.simulation.closed_loop import planner_config_for, simulator_config_for

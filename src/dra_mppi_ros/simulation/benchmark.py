@@ -52,7 +52,7 @@ def time_episodes(scenario_file: str, planner: str, runs: int) -> dict:
 def main(argv: Optional[Sequence[str]] = None) -> None:
     parser = argparse.ArgumentParser(prog="benchmark_simulation", description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default=config_path(os.path.join("scenarios", "corridor_8_unimodal.yaml")))
-    parser.add_argument("--planner", default="dra_mppi", choices=("dra_mppi", "vanilla_mppi"))
+    parser.add_argument("--planner", default="dra_mppi", help="a registered planner (planning.planner_names())")
     parser.add_argument("--runs", type=int, default=2, help="runs to time (default 2)")
     parser.add_argument("--jobs", type=int, default=2, help="processes for the 100-run extrapolation")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (the runner uses 1)")

@@ -1,0 +1,235 @@
+"""Critics: the cost terms of an MPPI planner as small objects scoring one batch of rollouts.
+
+A critic is called as ``critic(rollouts, context) -> CriticResult``: ``cost`` [K], and optionally
+``violates`` [K] bool (rollouts that break the critic's safety criterion: CP > sigma at some step,
+overlap with a mean predicted agent) and ``cp`` [K, T] (joint collision probability per step). The
+planner sums the costs in list order and ORs the violations; which critics a planner uses is data
+(:data:`dra_mppi_ros.planning.registry.MPPI_VARIANTS`), as in nav2's MPPI controller.
+
+:class:`CriticContext` holds what the critics of one step share: the reference path and its projection
+of the rollouts (computed once, used by tracking and speed), the cost weights, the robot's limits, the
+walls, the agents, the risk threshold.
+
+The terms (paper eq. (cost); weights in ``config/planner.yaml`` ``cost``):
+
+- ``tracking``: progress shortfall against the arc length reached at ``v_ref`` + lateral deviation^2;
+- ``speed``: |speed along the path - v_ref| (v_ref capped near the goal);
+- ``rotation``: |omega|;
+- ``overspeed``: speed above ``robot.v_max`` (samples may exceed it; weight 0: no term);
+- ``walls``: inside the wall margin (hard per step + soft per metre);
+- ``risk``: ``omega_soft * P_t + omega_hard * 1[P_t > sigma]`` with ``P`` from a risk estimator (DRA-MPPI);
+- ``proximity``: vanilla MPPI's distance cost around the mean predicted positions.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
+
+import torch
+
+from dra_mppi_ros.dynamics import Trajectories
+from dra_mppi_ros.planning.agents import PlanningAgents
+from dra_mppi_ros.planning.costs import (
+    Walls,
+    along_path_speed,
+    clearance_to_agents,
+    proximity_cost,
+    reference_speed,
+    risk_cost,
+    rotation_cost,
+    speed_cost,
+    wall_cost,
+)
+from dra_mppi_ros.planning.reference import ReferencePath
+
+
+class CriticResult(NamedTuple):
+    """``cost`` [K]; ``violates`` [K] bool or None (no safety criterion); ``cp`` [K, T] or None."""
+
+    cost: torch.Tensor
+    violates: Optional[torch.Tensor] = None
+    cp: Optional[torch.Tensor] = None
+
+
+@dataclass
+class CriticContext:
+    """What the critics of one planning step share (see the module docstring)."""
+
+    path: ReferencePath
+    start_s: float
+    segments: Optional[torch.Tensor]
+    weights: Mapping[str, Any]
+    v_max: float
+    walls: Walls
+    agents: PlanningAgents
+    threshold: float
+    horizon: int
+    dt: float
+    _projection: Dict[int, Tuple[Any, ...]] = field(default_factory=dict, repr=False)
+
+    def projection(self, traj: Trajectories):
+        """``(s, lateral, tx, ty)`` of steps 1..T of ``traj`` on the path, ``s`` capped at the goal (cached)."""
+        key = id(traj)
+        if key not in self._projection:
+            s, lateral, tx, ty = self.path.project_xy(traj.x[:, 1:], traj.y[:, 1:], self.segments)
+            self._projection[key] = (torch.clamp(s, max=self.path.goal_s), lateral, tx, ty)
+        return self._projection[key]
+
+
+class Critic(abc.ABC):
+    """One cost term; ``name`` is its key in the variant tables; ``safety``: it reports ``violates`` (and is
+    evaluated on the applied plan too)."""
+
+    name = "critic"
+    safety = False
+
+    @abc.abstractmethod
+    def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
+        """Score the K rollouts of ``traj`` (states [K, T+1] per component)."""
+
+    def for_plan(self) -> Critic:
+        """The critic that evaluates the applied plan (the risk critic: with the plan's estimator)."""
+        return self
+
+    def reset(self) -> None:  # noqa: B027 - most critics keep no state: doing nothing is the right default
+        """Forget per-run state (estimator buffers)."""
+
+
+class TrackingCritic(Critic):
+    name = "tracking"
+
+    def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
+        w = ctx.weights
+        s, lateral, _, _ = ctx.projection(traj)
+        target = ctx.start_s + w["v_ref"] * ctx.horizon * ctx.dt
+        shortfall = torch.clamp(min(target, ctx.path.goal_s) - s[:, -1], min=0.0)
+        return CriticResult(w["progress"] * shortfall + w["lateral"] * (lateral * lateral).sum(dim=1))
+
+
+class SpeedCritic(Critic):
+    name = "speed"
+
+    def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
+        w = ctx.weights
+        s, _, tx, ty = ctx.projection(traj)
+        v_ref = reference_speed(ctx.path.goal_s - s, w["v_ref"], w["goal_decel"])
+        return CriticResult(speed_cost(along_path_speed(traj.v[:, 1:], traj.psi[:, 1:], tx, ty), v_ref, w["speed"]))
+
+
+class RotationCritic(Critic):
+    name = "rotation"
+
+    def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
+        return CriticResult(rotation_cost(traj.omega[:, 1:], ctx.weights["rotation"]))
+
+
+class OverspeedCritic(Critic):
+    name = "overspeed"
+
+    def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
+        weight = ctx.weights["overspeed"]
+        if weight <= 0.0:
+            return CriticResult(None)
+        return CriticResult(weight * (traj.v[:, 1:] - ctx.v_max).clamp_min(0.0).sum(dim=1))
+
+
+class WallsCritic(Critic):
+    name = "walls"
+
+    def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
+        if ctx.walls.empty:
+            return CriticResult(None)
+        w = ctx.weights
+        return CriticResult(wall_cost(traj.x[:, 1:], traj.y[:, 1:], ctx.walls, w["wall_hard"], w["wall_soft"]))
+
+
+#: ``estimator(positions [K, T, 2], means, covariances, weights, radii) -> cp [K, T]`` (see dra_mppi_ros.risk).
+Estimator = Callable[..., torch.Tensor]
+
+
+class RiskCritic(Critic):
+    """The joint collision probability of every rollout step from ``estimator``; ``plan_estimator``
+    evaluates the applied plan (diagnostics and the best-sample fallback)."""
+
+    name = "risk"
+    safety = True
+
+    def __init__(self, estimator: Estimator, plan_estimator: Optional[Estimator] = None, method: str = "",
+                 plan_method: str = ""):
+        self.estimator, self.method = estimator, method
+        self.plan_estimator = plan_estimator if plan_estimator is not None else estimator
+        self.plan_method = plan_method or method
+
+    def for_plan(self) -> Critic:
+        if self.plan_estimator is self.estimator:
+            return self
+        return RiskCritic(self.plan_estimator, method=self.plan_method)
+
+    def reset(self) -> None:
+        for est in (self.estimator, self.plan_estimator):
+            if hasattr(est, "reset"):
+                est.reset()
+
+    def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
+        agents = ctx.agents
+        k = traj.x.shape[0]
+        if agents.num_agents == 0:
+            return CriticResult(torch.zeros(k, dtype=traj.x.dtype, device=traj.x.device),
+                                torch.zeros(k, dtype=torch.bool, device=traj.x.device), torch.zeros_like(traj.x[:, 1:]))
+        positions = traj.positions()
+        cp = self.estimator(positions, agents.means, agents.covariances, agents.weights, agents.radii)
+        cp = torch.as_tensor(cp, dtype=positions.dtype, device=positions.device)
+        cp = torch.nan_to_num(cp, nan=1.0, posinf=1.0, neginf=0.0).clamp(0.0, 1.0)
+        w = ctx.weights
+        return CriticResult(risk_cost(cp, ctx.threshold, w["risk_soft"], w["risk_hard"]),
+                            cp.amax(dim=1) > ctx.threshold, cp)
+
+
+class ProximityCritic(Critic):
+    """Vanilla MPPI: the agents are their mean predicted positions (``mode="mean"``) or every mode with
+    positive weight (``"modes"``), avoided by distance only: ``collision`` per step overlapping one plus
+    ``proximity * (margin - clearance)^2`` within the margin. No collision probability."""
+
+    name = "proximity"
+    safety = True
+
+    def __init__(self, mode: str = "mean"):
+        self.mode = mode
+
+    def _centres(self, agents: PlanningAgents, horizon: int) -> Tuple[torch.Tensor, torch.Tensor]:
+        if self.mode == "mean":
+            return torch.einsum("nm,nmtd->ntd", agents.weights, agents.means), agents.radii
+        n, m = agents.weights.shape
+        keep = (agents.weights > 0).reshape(-1)
+        centres = agents.means.reshape(n * m, horizon, 2)[keep]
+        radii = agents.radii.unsqueeze(1).expand(n, m).reshape(-1)[keep]
+        return centres, radii
+
+    def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
+        k = traj.x.shape[0]
+        if ctx.agents.num_agents == 0:
+            return CriticResult(torch.zeros(k, dtype=traj.x.dtype, device=traj.x.device),
+                                torch.zeros(k, dtype=torch.bool, device=traj.x.device))
+        centres, radii = self._centres(ctx.agents, ctx.horizon)
+        clearance = clearance_to_agents(traj.x[:, 1:], traj.y[:, 1:], centres, radii)
+        w = ctx.weights
+        return CriticResult(proximity_cost(clearance, w["collision"], w["proximity"], w["proximity_margin"]),
+                            clearance.amin(dim=1) < 0)
+
+
+def score(critics: Sequence[Critic], traj: Trajectories, ctx: CriticContext):
+    """``(cost [K] or None, violates [K] bool, cp [K, T] or None)``: the critics' costs summed in list order,
+    their violations OR-ed, the first CP reported."""
+    cost = over = cp = None
+    for critic in critics:
+        out = critic(traj, ctx)
+        if out.cost is not None:
+            cost = out.cost if cost is None else cost + out.cost
+        if out.violates is not None:
+            over = out.violates if over is None else over | out.violates
+        cp = out.cp if cp is None else cp
+    if over is None:
+        over = torch.zeros(traj.x.shape[0], dtype=torch.bool, device=traj.x.device)
+    return cost, over, cp
