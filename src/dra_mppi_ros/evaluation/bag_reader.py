@@ -11,6 +11,12 @@ breaks this (a mid-bag clock reset, an unstamped publisher) is an error, not a r
 mix two runs' data. A ``*.bag.active`` file is an unfinished recording (the recorders rename it when they
 close it) and is not read.
 
+Two kinds of bag: a simulated run (:func:`read_run`: ``/scenario``, ground truth) and a robot bag
+(:func:`read_robot_run`: no ground truth; pedestrians from the tracker's or a motion-capture topic, the goal
+from ``/reference_path`` or ``/move_base_simple/goal`` when recorded). :func:`read_recording` picks the kind
+(``auto``: a robot bag when there is no ``/scenario``). Predictions are decoded and checked by
+:mod:`.predictions` (the planner's validity rule).
+
 Failures raise the :mod:`.errors` classes, each naming the file and the cause.
 """
 
@@ -19,16 +25,16 @@ from __future__ import annotations
 import contextlib
 import gc
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
-import yaml
 from rosbags.highlevel import AnyReader
 
-from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.configuration import ConfigError, parse_yaml
 from dra_mppi_ros.evaluation.errors import (
+    BagError,
     BagNotFoundError,
     CorruptBagError,
     InvalidMessageError,
@@ -39,8 +45,17 @@ from dra_mppi_ros.evaluation.errors import (
     UnfinishedRecordingError,
     UnstampedError,
 )
+from dra_mppi_ros.evaluation.predictions import PredictionStep, PredictionStructureError, prediction_step
 from dra_mppi_ros.evaluation.records import MESSAGE_RECORDS, RAW_DECODERS, header_stamp
 from dra_mppi_ros.simulation.scenario import Scenario
+
+__all__ = [
+    "ACTIVE_SUFFIX", "CrowdTrack", "OdometryTrack", "PredictionStep", "RobotRecording", "RunRecording", "StatusTrack",
+    "read_recording", "read_robot_run", "read_run",
+]
+
+#: The roles (``SCORING_SCHEMA['topics']`` keys) a simulated run is read from.
+SIM_ROLES = ("scenario", "odom", "ground_truth", "predictions", "status")
 
 #: The name of a bag while its recorder writes it (``rosbag record``, :class:`~dra_mppi_ros.recording.RunRecorder`).
 ACTIVE_SUFFIX = ".bag.active"
@@ -74,33 +89,19 @@ class CrowdTrack:
 
 
 @dataclass
-class PredictionStep:
-    """The first horizon step of one ``PredictionArray`` (one control step).
-
-    The forecast is for time ``stamp + dt``. ``means`` [N_o, N_m, 2] m, ``covariances`` [N_o, N_m, 2, 2] m²,
-    ``weights`` [N_o, N_m] (zero-padded where an agent has fewer modes), ``radii`` [N_o] m, ``ids`` [N_o].
-    ``dt`` is NaN when the array holds no agent. ``dropped`` counts agents left out for non-finite values.
-    """
-
-    stamp: float
-    dt: float
-    ids: np.ndarray
-    means: np.ndarray
-    covariances: np.ndarray
-    weights: np.ndarray
-    radii: np.ndarray
-    dropped: int = 0
-
-
-@dataclass
 class StatusTrack:
     """Planner diagnostics: ``stamps`` [Q] s, ``compute_time`` [Q] s, ``status`` [Q] codes, ``planners``
-    (distinct planner names seen, in order of appearance)."""
+    (distinct planner names seen, in order of appearance), ``reasons`` [Q], ``commands`` [Q, 2] (v m/s,
+    omega rad/s: the set-point of each step), ``cp_first`` [Q] (the planner's CP of its plan's first step;
+    -1 where not computed)."""
 
     stamps: np.ndarray
     compute_time: np.ndarray
     status: np.ndarray
     planners: List[str]
+    reasons: List[str] = field(default_factory=list)
+    commands: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    cp_first: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass
@@ -123,13 +124,132 @@ class RunRecording:
         return self.status.planners[0] if self.status.planners else ""
 
 
+@dataclass
+class RobotRecording:
+    """What the scorer reads from a robot bag (no ground truth): ``pedestrians`` from ``pedestrians_topic`` (the
+    tracker's output or motion capture), ``status`` empty when the bag has no planner status, ``goal`` [2] m or
+    None (``goal_source``: ``scenario``, the topic it came from, or ''), ``scenario`` when the bag has one
+    (``--robot`` on a simulated run: its radii and goal are used), ``mode_reason`` why it was read as a robot
+    bag (``no /scenario`` or ``--robot``)."""
+
+    path: str
+    odom: OdometryTrack
+    pedestrians: CrowdTrack
+    predictions: List[PredictionStep]
+    status: StatusTrack
+    pedestrians_topic: str
+    scenario: Optional[Scenario] = None
+    goal: Optional[np.ndarray] = None
+    goal_source: str = ""
+    mode_reason: str = ""
+
+    @property
+    def planner(self) -> str:
+        """The planner named in ``/planner/status`` (else ``/scenario``'s ``run.planner``, else '')."""
+        if self.status.planners:
+            return self.status.planners[0]
+        if self.scenario is not None:
+            return str((self.scenario.data.get("run") or {}).get("planner") or "")
+        return ""
+
+
+@dataclass
+class _Selection:
+    """What to read from a bag: ``topics`` role -> topic, the ``required`` roles (absent or empty: an error), the
+    ``stamped`` roles whose header stamps must form one clock."""
+
+    kind: str
+    topics: Dict[str, str]
+    required: Tuple[str, ...]
+    stamped: Tuple[str, ...]
+    reason: str = ""
+
+
+#: Types a robot bag's optional roles must have (rosbags' names, without the ``/msg/`` part).
+_ROBOT_TYPES = {"pedestrians": "dra_mppi_ros/AgentArray", "reference_path": "nav_msgs/Path",
+                "goal": "geometry_msgs/PoseStamped"}
+
+
+def _has_messages(available: Mapping[str, Any], topic: str) -> bool:
+    return topic in available and available[topic].msgcount > 0
+
+
+def _short_type(msgtype: str) -> str:
+    return msgtype.replace("/msg/", "/")
+
+
+def _sim_selection(path: str, topics: Mapping[str, str], available: Mapping[str, Any]) -> _Selection:
+    if not _has_messages(available, topics["scenario"]):
+        raise MissingScenarioError(path, "no %s message: the bag is not self-describing" % topics["scenario"])
+    roles = {role: topics[role] for role in SIM_ROLES}
+    return _Selection("sim", roles, tuple(r for r in SIM_ROLES if r != "scenario"),
+                      tuple(r for r in SIM_ROLES if r != "scenario"))
+
+
+def _robot_selection(path: str, config: Mapping[str, Any], available: Mapping[str, Any], reason: str) -> _Selection:
+    topics = config["topics"]
+    pedestrians = config["robot"]["pedestrians"] or topics["tracked"]
+    roles = {"odom": topics["odom"], "predictions": topics["predictions"], "pedestrians": pedestrians,
+             "status": topics["status"], "reference_path": topics["reference_path"], "goal": topics["goal"]}
+    if _has_messages(available, topics["scenario"]):
+        roles["scenario"] = topics["scenario"]
+    for role, expected in _ROBOT_TYPES.items():
+        name = roles[role]
+        if name in available and _short_type(available[name].msgtype) != expected:
+            raise InvalidMessageError(path, "%s is %s, expected %s" % (
+                name, _short_type(available[name].msgtype), expected))
+    return _Selection("robot", roles, ("odom", "predictions", "pedestrians"), ("odom", "predictions", "pedestrians",
+                                                                              "status"), reason)
+
+
 def read_run(path: str, topics: Mapping[str, str]) -> RunRecording:
-    """Read one bag. ``topics`` maps the roles ``scenario``, ``odom``, ``ground_truth``, ``predictions``,
-    ``status`` to topic names (``SCORING_SCHEMA['topics']``).
+    """Read one simulated run. ``topics`` maps the roles ``scenario``, ``odom``, ``ground_truth``,
+    ``predictions``, ``status`` to topic names (``SCORING_SCHEMA['topics']``; other roles are ignored).
 
     Raises BagNotFoundError, UnfinishedRecordingError, CorruptBagError, MissingTopicError, MissingScenarioError,
     InvalidScenarioError, InvalidMessageError, UnstampedError or TimeResetError.
     """
+    selection, messages = _read(path, lambda available: _sim_selection(path, topics, available))
+    return _run_recording(os.fspath(path), selection, messages)
+
+
+def read_robot_run(path: str, config: Mapping[str, Any], reason: str = "--robot") -> RobotRecording:
+    """Read one bag as a robot bag (``config``: ``SCORING_SCHEMA`` dict; ``reason`` is recorded). Needs odometry,
+    predictions and the pedestrians topic (``robot.pedestrians``, else ``topics.tracked``); planner status,
+    ``/scenario`` and the goal topics are used when present. Raises the errors of :func:`read_run` but
+    MissingScenarioError and InvalidScenarioError only for a ``/scenario`` that is there but broken."""
+    selection, messages = _read(path, lambda available: _robot_selection(path, config, available, reason))
+    return _robot_recording(os.fspath(path), selection, messages)
+
+
+def read_recording(path: str, config: Mapping[str, Any], mode: str = "sim") -> Union[RunRecording, RobotRecording]:
+    """Read one bag as ``mode``: ``sim`` (:func:`read_run`), ``robot`` (:func:`read_robot_run`) or ``auto`` (a
+    robot bag when it holds no ``/scenario`` message, else a simulated run)."""
+    if mode not in ("sim", "robot", "auto"):
+        raise ValueError("mode must be sim, robot or auto, got %r" % (mode,))
+    topics = config["topics"]
+    decided: Dict[str, str] = {"kind": "robot" if mode == "robot" else "sim", "reason": "--robot"}
+
+    def choose(available: Mapping[str, Any]) -> _Selection:
+        if mode == "auto" and not _has_messages(available, topics["scenario"]):
+            decided.update(kind="robot", reason="no %s" % topics["scenario"])
+        if decided["kind"] == "robot":
+            return _robot_selection(path, config, available, decided["reason"])
+        return _sim_selection(path, topics, available)
+
+    try:
+        selection, messages = _read(path, choose)
+        if selection.kind == "robot":
+            return _robot_recording(os.fspath(path), selection, messages)
+        return _run_recording(os.fspath(path), selection, messages)
+    except BagError as exc:
+        exc.recording_kind, exc.recording_reason = decided["kind"], decided["reason"]  # which kind of error row
+        raise
+
+
+def _read(path: str, choose: Callable[[Mapping[str, Any]], _Selection]) -> Tuple[_Selection, Dict[str, List[Any]]]:
+    """Open the bag, let ``choose`` pick the topics from those it holds, read them (one list of records or
+    messages per role, in bag-time order) and check the stamped roles' clock."""
     path = os.fspath(path)
     if not os.path.exists(path):
         raise BagNotFoundError(path, "no such file or directory")
@@ -138,21 +258,22 @@ def read_run(path: str, topics: Mapping[str, str]) -> RunRecording:
                                              "killed before closing it as .bag)" % ACTIVE_SUFFIX)
     if os.path.isfile(path) and not path.endswith(".bag"):
         raise CorruptBagError(path, "not a ROS 1 bag (expected a .bag file or a ROS 2 bag directory)")
-    messages: Dict[str, List[Any]] = {role: [] for role in topics}
     recorded_order: Dict[str, Optional[np.ndarray]] = {}
     try:
         with AnyReader([Path(path)]) as reader:
             available = reader.topics
-            if topics["scenario"] not in available or available[topics["scenario"]].msgcount == 0:
-                raise MissingScenarioError(path, "no %s message: the bag is not self-describing" % topics["scenario"])
-            missing = [name for role, name in topics.items() if role != "scenario" and
-                       (name not in available or available[name].msgcount == 0)]
+            selection = choose(available)
+            topics = selection.topics
+            messages: Dict[str, List[Any]] = {role: [] for role in topics}
+            missing = [topics[role] for role in selection.required if not _has_messages(available, topics[role])]
             if missing:
                 absent = [name for name in missing if name not in available]
                 raise MissingTopicError(path, "needed topic%s %s %s" % (
                     "s" if len(missing) > 1 else "", ", ".join(missing),
                     "not in the bag" if len(absent) == len(missing) else "absent or without messages"))
-            role_of = {name: role for role, name in topics.items()}
+            role_of: Dict[str, str] = {}
+            for role, name in topics.items():
+                role_of.setdefault(name, role)
             connections = [c for c in reader.connections if c.topic in role_of]
             deserialize = _deserializer(reader, connections)
             decoders = {c.id: _decoder(role_of[c.topic], c, deserialize) for c in connections}
@@ -164,23 +285,68 @@ def read_run(path: str, topics: Mapping[str, str]) -> RunRecording:
                     sources[role].append(connection.id)
             by_id = {c.id: c for c in connections}
             recorded_order = {role: _recorded_order(ids, by_id) for role, ids in sources.items()}
-    except (MissingScenarioError, MissingTopicError):
+    except BagError:
         raise
     except Exception as exc:  # rosbags raises several types for damaged files (ReaderError, struct, lz4 ...)
         raise CorruptBagError(path, "cannot read the bag (truncated, unindexed or damaged): %s: %s"
                               % (type(exc).__name__, exc)) from None
+    for role in selection.stamped:
+        if role in messages and messages[role]:
+            _check_clock(path, topics[role], _stamps(role, messages[role]), recorded_order.get(role))
+    return selection, messages
+
+
+def _run_recording(path: str, selection: _Selection, messages: Dict[str, List[Any]]) -> RunRecording:
+    topics = selection.topics
     scenario = _scenario(path, messages["scenario"], topics["scenario"])
-    for role, msgs in messages.items():
-        if role != "scenario":
-            _check_clock(path, topics[role], _stamps(role, msgs), recorded_order.get(role))
     return RunRecording(
         path=path,
         scenario=scenario,
         odom=_odometry(path, messages["odom"], topics["odom"]),
         crowd=_crowd(path, messages["ground_truth"], topics["ground_truth"]),
-        predictions=[_prediction_step(path, m, topics["predictions"]) for m in messages["predictions"]],
+        predictions=_prediction_steps(path, messages["predictions"], topics["predictions"]),
         status=_status(messages["status"]),
     )
+
+
+def _robot_recording(path: str, selection: _Selection, messages: Dict[str, List[Any]]) -> RobotRecording:
+    topics = selection.topics
+    scenario = _scenario(path, messages["scenario"], topics["scenario"]) if messages.get("scenario") else None
+    goal, source = None, ""
+    if scenario is not None:
+        goal, source = scenario.goal.copy(), "scenario"
+    else:
+        goal, source = _goal(path, messages, topics)
+    return RobotRecording(
+        path=path,
+        odom=_odometry(path, messages["odom"], topics["odom"]),
+        pedestrians=_crowd(path, messages["pedestrians"], topics["pedestrians"]),
+        predictions=_prediction_steps(path, messages["predictions"], topics["predictions"]),
+        status=_status(messages["status"]),
+        pedestrians_topic=topics["pedestrians"],
+        scenario=scenario,
+        goal=goal,
+        goal_source=source,
+        mode_reason=selection.reason,
+    )
+
+
+def _goal(path: str, messages: Dict[str, List[Any]], topics: Mapping[str, str]) -> Tuple[Optional[np.ndarray], str]:
+    """The last point of the last non-empty reference path, else the last goal pose; (None, '') without either."""
+    candidates: List[Tuple[str, Sequence[float]]] = []
+    for m in messages.get("reference_path", []):
+        if len(m.poses):
+            candidates.append(("reference_path", (m.poses[-1].pose.position.x, m.poses[-1].pose.position.y)))
+    if not candidates:
+        for m in messages.get("goal", []):
+            candidates.append(("goal", (m.pose.position.x, m.pose.position.y)))
+    if not candidates:
+        return None, ""
+    role, point = candidates[-1]
+    goal = np.array(point, dtype=float)
+    if not np.all(np.isfinite(goal)):
+        raise InvalidMessageError(path, "%s: non-finite goal position %s" % (topics[role], goal.tolist()))
+    return goal, topics[role]
 
 
 def _decoder(role: str, connection: Any, deserialize: Callable[[bytes, str], Any]) -> Callable[[bytes], Any]:
@@ -269,20 +435,16 @@ def _gc_paused():
             gc.enable()
 
 
-_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-
-
 def _scenario(path: str, msgs: List[Any], topic: str) -> Scenario:
+    """The scenario of the first ``/scenario`` message, read as every YAML of the project is
+    (:func:`dra_mppi_ros.configuration.parse_yaml`: a key given twice is an error) and validated."""
     text = msgs[0].data
     if not text.strip():
         raise MissingScenarioError(path, "%s is empty" % topic)
     try:
-        data = yaml.load(text, Loader=_YAML_LOADER)  # as Scenario.from_yaml_text, with libyaml when present
-    except yaml.YAMLError as exc:
-        raise InvalidScenarioError(path, "%s: invalid YAML: %s" % (topic, exc)) from None
-    if not isinstance(data, dict):
-        raise InvalidScenarioError(path, "%s: expected a YAML mapping" % topic)
-    try:
+        data = parse_yaml(text, source=topic)
+        if not isinstance(data, dict):
+            raise ConfigError("%s: expected a YAML mapping" % topic)
         return Scenario.from_dict(data, source=topic)
     except ConfigError as exc:
         raise InvalidScenarioError(path, str(exc)) from None
@@ -338,39 +500,17 @@ def _crowd(path: str, records: List[Tuple[float, List[Tuple[int, float, float, f
     return CrowdTrack(stamps[order], ids_unsorted[by_id], positions[order][:, by_id], radii[by_id])
 
 
-def _prediction_step(path: str, record: Tuple[float, List[Tuple[Any, ...]]], topic: str) -> PredictionStep:
-    stamp, agents = record
-    n_m = 1
-    for agent_id, _, _, steps, weights, means, covariances in agents:
-        modes = weights.shape[0]
-        if modes < 1 or steps < 1 or means.size != modes * steps * 2 or covariances.size != modes * steps * 4:
-            raise InvalidMessageError(path, "%s at t=%.3f s: agent %d has %d weights, %d steps, %d means and %d "
-                                      "covariance values (expected N_m*T*2 and N_m*T*4)"
-                                      % (topic, stamp, agent_id, modes, steps, means.size, covariances.size))
-        n_m = max(n_m, modes)
-    n = len(agents)
-    means0 = np.zeros((n, n_m, 2))
-    covariances0 = np.tile(np.eye(2), (n, n_m, 1, 1))  # padded modes: weight 0, a valid covariance
-    weights0 = np.zeros((n, n_m))
-    scalars = np.empty((n, 3))  # id, radius, dt
-    for o, (agent_id, radius, dt, steps, weights, means, covariances) in enumerate(agents):
-        modes = weights.shape[0]
-        means0[o, :modes] = means.reshape(modes, steps, 2)[:, 0]
-        covariances0[o, :modes] = covariances.reshape(modes, steps, 2, 2)[:, 0]
-        weights0[o, :modes] = weights
-        scalars[o] = (agent_id, radius, dt)
-    # as the planner does: an agent with a non-finite forecast (or dt <= 0) is left out and counted
-    valid = (np.all(np.isfinite(means0.reshape(n, n_m * 2)), axis=1)
-             & np.all(np.isfinite(covariances0.reshape(n, n_m * 4)), axis=1)
-             & np.all(np.isfinite(weights0), axis=1) & np.all(np.isfinite(scalars), axis=1) & (scalars[:, 2] > 0))
-    dts = scalars[valid, 2]
-    if dts.size and float(np.max(dts) - np.min(dts)) > 1e-9:
-        raise InvalidMessageError(path, "%s at t=%.3f s: agents disagree on the step dt (%s)"
-                                  % (topic, stamp, sorted(set(dts.tolist()))))
-    return PredictionStep(stamp, float(dts[0]) if dts.size else float("nan"),
-                          np.array([agents[o][0] for o in np.flatnonzero(valid)], dtype=np.int64),
-                          means0[valid], covariances0[valid], weights0[valid], scalars[valid, 1],
-                          int(n - np.count_nonzero(valid)))
+def _prediction_steps(path: str, records: List[Tuple[float, List[Tuple[Any, ...]]]], topic: str
+                      ) -> List[PredictionStep]:
+    """Each record decoded and checked as the planner does (:mod:`.predictions`); a message whose arrays do not
+    fit together is an InvalidMessageError, as the planner node rejects it."""
+    steps = []
+    for stamp, agents in records:
+        try:
+            steps.append(prediction_step(stamp, agents))
+        except PredictionStructureError as exc:
+            raise InvalidMessageError(path, "%s at t=%.3f s: %s" % (topic, stamp, exc)) from None
+    return steps
 
 
 def _status(msgs: List[Any]) -> StatusTrack:
@@ -378,8 +518,11 @@ def _status(msgs: List[Any]) -> StatusTrack:
     for m in msgs:
         if m.planner and m.planner not in planners:
             planners.append(m.planner)
-    stamps = np.array([header_stamp(m.header) for m in msgs])
+    stamps = np.array([header_stamp(m.header) for m in msgs], dtype=float)
     order = np.argsort(stamps, kind="stable")
     compute = np.array([m.compute_time for m in msgs], dtype=float)
     codes = np.array([m.status for m in msgs], dtype=np.int64)
-    return StatusTrack(stamps[order], compute[order], codes[order], planners)
+    commands = np.array([(m.command.linear.x, m.command.angular.z) for m in msgs], dtype=float).reshape(-1, 2)
+    cp_first = np.array([m.cp_first for m in msgs], dtype=float)
+    return StatusTrack(stamps[order], compute[order], codes[order], planners, [msgs[i].reason for i in order],
+                       commands[order], cp_first[order])

@@ -10,7 +10,10 @@ step 0 is for time ``s_j + dt``, the CP is the joint probability of collision
 of the robot's **actual** position one prediction step later (``/odom`` linearly interpolated at
 ``s_j + dt``) against the forecast published at step j, evaluated with the ``exact`` estimator of
 :func:`dra_mppi_ros.risk.joint_collision_probability`. ``r_o`` is the radius in the forecast (the
-scenario's pedestrian radius when it is 0). Computed in float64. A run's CP is ``max_j CP_j``. The same
+scenario's pedestrian radius when it is 0). The forecast is the one the planner used: decoded and checked
+by :mod:`.predictions` (agents with non-finite values left out, repairable ones repaired); a step with an
+agent the validity rule calls unsafe (the planner braked on it) has no CP and is counted instead. Computed
+in float64. A run's CP is ``max_j CP_j``. The same
 definition is used for every planner (the paper leaves Vanilla MPPI's CP out; it is reported here as measured).
 """
 
@@ -20,7 +23,7 @@ from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
 
-from dra_mppi_ros.evaluation.bag_reader import PredictionStep
+from dra_mppi_ros.evaluation.predictions import PredictionStep
 
 
 def step_collision_probabilities(

@@ -24,7 +24,10 @@ Definitions (all times are header stamps, relative to the run's start):
 - **mean jerk**: the mean norm of d³p/dt³ of the ``/odom`` positions (``numpy.gradient`` three times on the
   recorded stamps) over the window; NaN with fewer than 4 samples.
 - **max CP**: see :mod:`.collision_probability`; its time is that of the prediction message. Only control
-  steps inside the window whose forecast time ``s + dt`` is covered by ``/odom`` count.
+  steps inside the window whose forecast time ``s + dt`` is covered by ``/odom`` count, and of those only the
+  usable ones: a step with an agent :func:`~dra_mppi_ros.validity.check_prediction` calls unsafe (negative
+  radius, covariance not PSD, negative weights: the planner brakes on it) is counted in ``unsafe_prediction_steps``
+  instead. ``dropped_predictions``: agents the rule drops (non-finite values), summed over all messages.
 - **compute time**: mean and std (population) of ``PlannerStatus.compute_time`` over all its messages, ms.
 """
 
@@ -79,6 +82,7 @@ class RunScore:
     compute_time_std_ms: float = NAN
     planner_steps: int = 0
     dropped_predictions: int = 0
+    unsafe_prediction_steps: int = 0
     recorded_duration: float = NAN
     error_kind: str = ""
     error: str = ""
@@ -196,6 +200,8 @@ def _cp_metrics(score: RunScore, recording: RunRecording, start: float, end: flo
     steps = [s for s in recording.predictions
              if start - 1e-9 <= s.stamp < end and (math.isnan(s.dt) or s.stamp + s.dt <= odom.stamps[-1] + 1e-9)]
     score.dropped_predictions = int(sum(s.dropped for s in recording.predictions))
+    score.unsafe_prediction_steps = sum(1 for s in steps if not s.usable)
+    steps = [s for s in steps if s.usable]
     score.cp_steps = len(steps)
     if not steps:
         return

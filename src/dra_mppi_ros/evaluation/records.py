@@ -147,5 +147,6 @@ RAW_DECODERS: Dict[Tuple[str, str], Callable[[Any], Any]] = {
 MESSAGE_RECORDS: Dict[str, Callable[[Any], Any]] = {
     "odom": odometry_record,
     "ground_truth": agent_array_record,
+    "pedestrians": agent_array_record,
     "predictions": prediction_array_record,
 }

@@ -8,11 +8,12 @@ A :class:`SyntheticRun` holds the robot and pedestrian trajectories sampled at t
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterable, Optional, Sequence
+from typing import Any, Callable, Iterable, Optional, Sequence, Tuple
 
 import numpy as np
 
 from dra_mppi_ros.recording import EVALUATION_TOPICS, RunRecorder
+from dra_mppi_ros.recording.topics import rosbags_type
 from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction
 
@@ -62,6 +63,39 @@ def constant_velocity_prediction(stamp: float, ids: np.ndarray, positions: np.nd
     return MixturePrediction(ids, np.full(n, radius), means, covariances, np.ones((n, 1)), dt, stamp)
 
 
+class _Recorder(RunRecorder):
+    """A :class:`RunRecorder` that also records topics outside the contract (a robot bag's reference path or
+    goal): :meth:`add_topic`, then :meth:`write` as for any topic."""
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        """Add ``topic`` of the ROS 1 type ``msgtype`` (``nav_msgs/Path``); a topic already recorded is kept."""
+        typename = rosbags_type(msgtype)
+        if topic in self._connections:
+            if self._connections[topic][1] != typename:
+                raise ValueError("%s is recorded as %s, not %s" % (topic, self._connections[topic][1], typename))
+            return
+        self._connections[topic] = (self._writer.add_connection(topic, typename, typestore=self.store), typename)
+
+
+#: An extra message of :func:`write_run_bag`: (topic, ROS 1 type, receive time s, builder of the rosbags message
+#: from the recorder's :class:`~dra_mppi_ros.recording.writer.MessageFactory`). The topic may be a contract topic
+#: (e.g. a hand-made, malformed prediction message).
+ExtraMessage = Tuple[str, str, float, Callable[[Any], Any]]
+
+
+def reference_path_message(t: float, points: np.ndarray, frame_id: str = "odom") -> ExtraMessage:
+    """A ``/reference_path`` (nav_msgs/Path through ``points`` [N, 2]) for ``write_run_bag(extra=...)``."""
+    states = np.column_stack([np.asarray(points, dtype=float).reshape(-1, 2), np.zeros(len(points))])
+    return "/reference_path", "nav_msgs/Path", t, lambda msgs: msgs.path(t, states, frame_id)
+
+
+def goal_message(t: float, xy: Sequence[float], frame_id: str = "odom",
+                 topic: str = "/move_base_simple/goal") -> ExtraMessage:
+    """A goal (geometry_msgs/PoseStamped at ``xy``) for ``write_run_bag(extra=...)``."""
+    return topic, "geometry_msgs/PoseStamped", t, lambda msgs: msgs.T["geometry_msgs/msg/PoseStamped"](
+        header=msgs.header(t, frame_id), pose=msgs.pose(float(xy[0]), float(xy[1])))
+
+
 def write_run_bag(
     path: str,
     scenario: Scenario,
@@ -78,12 +112,16 @@ def write_run_bag(
     status_fields: Optional[Callable[[int], dict]] = None,
     scenario_text: Optional[str] = None,
     receive_times: Optional[Sequence[float]] = None,
+    write_tracked: bool = False,
+    extra: Sequence[ExtraMessage] = (),
 ) -> str:
     """Record ``run`` to ``path``. Every ``control_every``-th sample is a control step with a prediction (CV
     from the ground truth unless ``predictions`` are given) and a planner status (``compute_times[j]`` s, else
     10 ms). Topics not in ``topics`` are left out. Bag receive times are header stamps + ``receive_offset``
     (as ``rosbag record`` stores wall-clock receive times), or ``receive_times[i]`` for sample ``i`` when given.
-    ``scenario_text`` replaces the ``/scenario`` YAML.
+    ``scenario_text`` replaces the ``/scenario`` YAML. ``write_tracked``: the pedestrians also on
+    ``/pedestrians/tracked`` (as a tracker that follows them exactly), the robot bag's pedestrians; ``extra``:
+    messages on topics outside the contract (:func:`reference_path_message`, :func:`goal_message`).
     Explicit ``predictions`` are recorded in stamp order, after the trajectories (a recorder writes messages
     as they arrive; the scorer rejects header stamps that go back in recording order)."""
     topics = tuple(topics)
@@ -93,8 +131,12 @@ def write_run_bag(
     explicit = sorted(predictions, key=lambda p: p.stamp) if predictions is not None else None
     bag_times = (np.asarray(run.stamps, dtype=float) + receive_offset if receive_times is None
                  else np.asarray(receive_times, dtype=float).reshape(len(run.stamps)))
-    with RunRecorder(path, topics=topics) as rec:
+    with _Recorder(path, topics=topics) as rec:
         msgs = rec.msgs
+        for topic, msgtype in dict((e[0], e[1]) for e in extra).items():
+            rec.add_topic(topic, msgtype)
+        for topic, _, t_extra, build in extra:
+            rec.write(topic, t_extra, build(msgs))
         if "/scenario" in topics:
             text = scenario.to_yaml() if scenario_text is None else scenario_text
             rec.write("/scenario", float(bag_times[0]), msgs.string(text))
@@ -104,10 +146,12 @@ def write_run_bag(
             bag_t = float(bag_times[i])
             if "/odom" in topics:
                 rec.write("/odom", bag_t, msgs.odometry(t, run.robot[i], frame))
+            agents = [AgentState(int(pid), run.pedestrian_positions[i, p], run.pedestrian_velocities[i, p],
+                                 radius) for p, pid in enumerate(run.pedestrian_ids)]
             if "/pedestrians/ground_truth" in topics:
-                agents = [AgentState(int(pid), run.pedestrian_positions[i, p], run.pedestrian_velocities[i, p],
-                                     radius) for p, pid in enumerate(run.pedestrian_ids)]
                 rec.write("/pedestrians/ground_truth", bag_t, msgs.agent_array(AgentSnapshot(t, agents, frame)))
+            if write_tracked and "/pedestrians/tracked" in topics:
+                rec.write("/pedestrians/tracked", bag_t, msgs.agent_array(AgentSnapshot(t, agents, frame)))
             if write_detections and "/pedestrians/detections" in topics:
                 rec.write("/pedestrians/detections", bag_t, msgs.pose_array(t, run.pedestrian_positions[i], frame))
             if i % control_every:
