@@ -51,6 +51,8 @@ from dra_mppi_ros.msg import PlannerStatus, PredictionArray
 from dra_mppi_ros.planning import make_planner, validate_planner_config
 from dra_mppi_ros.planning.result import PlanResult
 from dra_mppi_ros.ros import conversions, markers
+from dra_mppi_ros.ros.diagnostics import DIAGNOSTICS_SCHEMA, start_diagnostics
+from dra_mppi_ros.ros.goals import GOALS_SCHEMA, start_goals
 from dra_mppi_ros.ros.guards import FrameResolver, safe_timer
 from dra_mppi_ros.ros.params import check_recorded_run, core_config, node_parameters, run_node, wait_for_scenario
 from dra_mppi_ros.simulation.closed_loop import planner_config_for, status_fields
@@ -79,6 +81,8 @@ PLANNER_NODE_SCHEMA = Schema(
                                minimum=0),
         "publish_markers": Field("bool", True, "publish /planner/markers when someone listens"),
         "marker_ellipse_every": Field("int", 5, "draw prediction 3-sigma ellipses every this many steps", minimum=1),
+        "goals": GOALS_SCHEMA,  # move_base_simple/goal and the move_base action (ros/goals.py)
+        "diagnostics": DIAGNOSTICS_SCHEMA,  # /diagnostics (ros/diagnostics.py)
     }
 )
 
@@ -131,6 +135,8 @@ class PlannerNode:
         ]
         if params["reference_topic"]:
             self.subs.append(rospy.Subscriber(params["reference_topic"], Path, self._reference, queue_size=1))
+        self.goals = start_goals(self, params["goals"])
+        self.diagnostics = start_diagnostics(self, params["diagnostics"])
         rospy.on_shutdown(self._on_shutdown)
         self.timer = safe_timer(1.0 / params["rate"], self._control_step, "control step")
         self.watchdog = safe_timer(1.0 / params["watchdog_rate"], self._watch, "watchdog")

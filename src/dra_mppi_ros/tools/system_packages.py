@@ -13,7 +13,8 @@ import subprocess
 import sys
 from typing import Callable, Iterable, List, Sequence
 
-#: Debian 12 packages: ROS 1 runtime, catkin + message generation, msg definitions, rviz + Xvfb.
+#: Debian 12 packages: ROS 1 runtime, catkin + message generation, msg definitions, actionlib (the move_base
+#: action), diagnostic_updater, rviz + Xvfb.
 REQUIRED_PACKAGES = (
     "ros-core",
     "python3-rospy",
@@ -36,6 +37,14 @@ REQUIRED_PACKAGES = (
     "python3-visualization-msgs",
     "python3-tf2-msgs",
     "python3-tf2-ros",
+    "ros-actionlib-msgs",
+    "python3-actionlib-msgs",
+    "python3-actionlib",
+    "ros-move-base-msgs",
+    "python3-move-base-msgs",
+    "ros-diagnostic-msgs",
+    "python3-diagnostic-msgs",
+    "python3-diagnostic-updater",
     "python3-dynamic-reconfigure",
     "libdynamic-reconfigure-config-init-mutex-dev",
     "python3-venv",
