@@ -10,10 +10,9 @@ of metres to pass a pedestrian.
 
 from __future__ import annotations
 
-import copy
 from typing import Any, Dict, Mapping, Optional
 
-from dra_mppi_ros.configuration import ConfigError, Field, Schema
+from dra_mppi_ros.configuration import ConfigError, Field, Schema, deep_merge
 from dra_mppi_ros.dynamics import UNICYCLE_SCHEMA
 
 ROBOT_SCHEMA = Schema(
@@ -158,15 +157,8 @@ PLANNER_SCHEMA = Schema(
 )
 
 
-def merge_config(base: Mapping[str, Any], overrides: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
-    """Deep copy of ``base`` with ``overrides`` merged in (nested mappings merged key by key)."""
-    out = copy.deepcopy(dict(base))
-    for key, value in (overrides or {}).items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = merge_config(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
+#: Deep merge of planner config layers (the one merge of :mod:`dra_mppi_ros.configuration`).
+merge_config = deep_merge
 
 
 def validate_planner_config(config: Optional[Mapping[str, Any]], source: str = "") -> Dict[str, Any]:

@@ -20,41 +20,17 @@ therefore cannot set a value to null; edit the file (or point ``config_file`` at
 
 from __future__ import annotations
 
-import copy
-import os
 import traceback
 from typing import Any, Callable, Dict, Mapping, Optional
 
 import rospy
 from std_msgs.msg import String
 
-from dra_mppi_ros.configuration import ConfigError, Schema, load_yaml
+from dra_mppi_ros.configuration import ConfigError, Schema, config_path, deep_merge, load_yaml
 from dra_mppi_ros.simulation.scenario import Scenario
 
 #: Exit status of a node stopped by a configuration error.
 CONFIG_ERROR_EXIT = 2
-
-
-def deep_merge(base: Mapping[str, Any], overrides: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
-    """Deep copy of ``base`` with ``overrides`` merged in (nested mappings key by key)."""
-    out = copy.deepcopy(dict(base))
-    for key, value in (overrides or {}).items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
-def package_config_file(name: str) -> str:
-    """``<package>/config/<name>``: from rospkg when the package is on ROS_PACKAGE_PATH, else the source tree."""
-    try:
-        import rospkg
-
-        root = rospkg.RosPack().get_path("dra_mppi_ros")
-    except Exception:  # rospkg missing or the package not on the path: the source checkout
-        root = os.path.normpath(os.path.join(os.path.dirname(os.path.realpath(__file__)), "..", "..", ".."))
-    return os.path.join(root, "config", name)
 
 
 def private_parameters() -> Dict[str, Any]:
@@ -73,7 +49,7 @@ def core_config(params: Mapping[str, Any], validate: Callable[[Mapping[str, Any]
                 default_file: str, *overrides: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
     """Load ``params['config_file']`` (default ``config/<default_file>``), merge ``overrides`` then
     ``params['config']``, and ``validate`` the result. Errors name the file and the key."""
-    path = params.get("config_file") or package_config_file(default_file)
+    path = params.get("config_file") or config_path(default_file)
     data = load_yaml(path)
     for layer in overrides + (params.get("config") or {},):
         data = deep_merge(data, layer)

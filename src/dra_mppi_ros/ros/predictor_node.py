@@ -18,12 +18,12 @@ from typing import Any, Dict
 
 import rospy
 
-from dra_mppi_ros.configuration import Field, Schema
+from dra_mppi_ros.configuration import Field, Schema, deep_merge
 from dra_mppi_ros.msg import AgentArray, PredictionArray
 from dra_mppi_ros.prediction import PREDICTOR_SCHEMA, make_predictor
 from dra_mppi_ros.ros import conversions
 from dra_mppi_ros.ros.guards import safe_timer
-from dra_mppi_ros.ros.params import core_config, deep_merge, node_parameters, run_node, wait_for_scenario
+from dra_mppi_ros.ros.params import core_config, node_parameters, run_node, wait_for_scenario
 from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.timing import ClockMonitor, InputSlot, StampPolicy
 from dra_mppi_ros.types import AgentSnapshot

@@ -39,11 +39,11 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from dra_mppi_ros.configuration import ConfigError, Field, Schema
+from dra_mppi_ros.configuration import ConfigError, Field, Schema, config_path
 from dra_mppi_ros.msg import AgentArray
 from dra_mppi_ros.planning import estimator_name_for
 from dra_mppi_ros.ros import conversions, markers
-from dra_mppi_ros.ros.params import node_parameters, package_config_file, run_node, use_sim_time
+from dra_mppi_ros.ros.params import node_parameters, run_node, use_sim_time
 from dra_mppi_ros.simulation.closed_loop import planner_config_for, simulator_config_for
 from dra_mppi_ros.simulation.perception import Perception
 from dra_mppi_ros.simulation.scenario import Scenario
@@ -96,7 +96,7 @@ class SimulatorNode:
 
     def __init__(self, params: Dict[str, Any]):
         self.params = params
-        scenario_file = params["scenario_file"] or package_config_file("scenarios/corridor_4_unimodal.yaml")
+        scenario_file = params["scenario_file"] or config_path("scenarios/corridor_4_unimodal.yaml")
         scenario = Scenario.from_yaml(scenario_file)
         self.seed = int(scenario.data["seed"] if params["seed"] < 0 else params["seed"])
         sim_config = simulator_config_for(scenario, params["config_file"] or None)

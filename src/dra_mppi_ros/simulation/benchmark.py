@@ -18,8 +18,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from dra_mppi_ros.configuration import config_path
 from dra_mppi_ros.simulation.closed_loop import run_episode
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.crowd import Crowd
 from dra_mppi_ros.simulation.scenario import Scenario
 

@@ -13,28 +13,15 @@
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
-from typing import Any, Dict, Mapping, Optional
+from typing import Any, Mapping, Optional
 
 import numpy as np
 
-from dra_mppi_ros.configuration import load_yaml
+from dra_mppi_ros.configuration import config_path, deep_merge, load_yaml
 from dra_mppi_ros.prediction import make_predictor
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.tracking import MultiTargetTracker
 from dra_mppi_ros.types import AgentSnapshot, MixturePrediction
-
-
-def merge(base: Mapping[str, Any], overrides: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
-    """``base`` with ``overrides`` merged in, nested mappings key by key (neither argument is modified)."""
-    out = copy.deepcopy(dict(base))
-    for key, value in (overrides or {}).items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
 
 
 @dataclass
@@ -81,8 +68,8 @@ class Perception:
             tracker_config = load_yaml(config_path("tracker.yaml"))
         if predictor_config is None:
             predictor_config = load_yaml(config_path("predictor.yaml"))
-        self.tracker_config = merge(tracker_config, perception.get("tracker_overrides"))
-        self.predictor_config = merge(predictor_config, perception.get("predictor_overrides"))
+        self.tracker_config = deep_merge(tracker_config, perception.get("tracker_overrides"))
+        self.predictor_config = deep_merge(predictor_config, perception.get("predictor_overrides"))
         self.predictor_config["name"] = perception["predictor"]
         self.tracker = MultiTargetTracker(self.tracker_config) if self.use_tracker else None
         self.predictor = make_predictor(self.predictor_config)
