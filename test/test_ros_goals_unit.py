@@ -448,3 +448,14 @@ def test_diagnostics_fill_a_status_wrapper_from_the_node_steps(node):
     step(node, 102.5, prediction=False)  # predictions 0.7 s old: the node brakes, the diagnostics say ERROR
     stat = monitor.produce(DiagnosticStatusWrapper())
     assert stat.level == 2 and "predictions stale" in stat.message
+
+
+def test_the_rviz_config_has_the_2d_nav_goal_tool_on_move_base_simple_goal():
+    import os
+
+    import yaml
+
+    path = os.path.join(os.path.dirname(__file__), "..", "rviz", "dra_mppi.rviz")
+    with open(path) as stream:
+        tools = yaml.safe_load(stream)["Visualization Manager"]["Tools"]
+    assert {"Class": "rviz/SetGoal", "Topic": "/move_base_simple/goal"} in tools
