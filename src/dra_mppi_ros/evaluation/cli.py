@@ -1,5 +1,9 @@
 """``score_bags``: score run bags offline (rosbags only, no ROS) into tables, CSV, JSON and box plots.
 
+Simulated runs (with ``/scenario`` and ground truth) go into the paper's tables; a bag without ``/scenario`` (or
+every bag, with ``--robot``) is scored as a robot bag (:mod:`.robot`: a posteriori CP, distances to the tracked
+pedestrians, speed, compute time, stops) into its own table, CSV rows and a CP / distance plot per bag.
+
 Exit status: 0 when every bag was scored, 1 when any bag became an error row (or none was found),
 2 for bad arguments, configuration or an output path that cannot be written (checked before scoring).
 """
@@ -16,8 +20,9 @@ from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.evaluation.aggregate import summarize
 from dra_mppi_ros.evaluation.config import load_scoring_config
 from dra_mppi_ros.evaluation.metrics import RunScore
-from dra_mppi_ros.evaluation.plots import box_plots
-from dra_mppi_ros.evaluation.scoring import find_bags, score_bags
+from dra_mppi_ros.evaluation.plots import box_plots, robot_plot
+from dra_mppi_ros.evaluation.robot import RobotScore, robot_csv, robot_markdown
+from dra_mppi_ros.evaluation.scoring import Score, find_bags, score_bags
 from dra_mppi_ros.evaluation.tables import markdown_report, runs_csv, summary_csv, write_text
 from dra_mppi_ros.output_paths import OutputPathError, check_output_dir, check_output_file
 
@@ -31,10 +36,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("paths", nargs="+", metavar="BAG_OR_DIR", help="bag files or directories (searched "
                         "recursively for *.bag)")
-    parser.add_argument("--csv", metavar="FILE", help="per-run rows (error rows included) as CSV")
+    parser.add_argument("--csv", metavar="FILE", help="per-run rows (error rows included) as CSV; the robot bags' "
+                        "rows when no bag was read as a simulated run (and no --robot-csv)")
+    parser.add_argument("--robot-csv", metavar="FILE", help="robot bags' rows (error rows included) as CSV")
     parser.add_argument("--summary-csv", metavar="FILE", help="the aggregated tables as CSV (mean, std columns)")
     parser.add_argument("--markdown", metavar="FILE", help="the aggregated tables and error rows as markdown")
-    parser.add_argument("--plots", metavar="DIR", help="write box plots of task duration and max CP (PNG)")
+    parser.add_argument("--plots", metavar="DIR", help="write box plots of task duration and max CP, and per robot "
+                        "bag <name>_robot.png of CP and minimum distance over time (PNG)")
+    parser.add_argument("--robot", action="store_true", help="score every bag as a robot bag (no ground truth "
+                        "needed; default: only bags without /scenario)")
+    parser.add_argument("--pedestrians", metavar="TOPIC", help="robot bags: dra_mppi_ros/AgentArray topic of the "
+                        "pedestrians, e.g. motion capture (default: the config's robot.pedestrians, else "
+                        "/pedestrians/tracked)")
     parser.add_argument("--json", action="store_true", help="print one JSON object per bag instead of the tables")
     parser.add_argument("--jobs", type=int, default=0, help="worker processes (default: one per CPU)")
     parser.add_argument("--config", metavar="FILE", help="scorer configuration (default: config/scoring.yaml)")
@@ -44,17 +57,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def report(scores: Sequence[RunScore], config, args) -> None:
+def report(scores: Sequence[Score], config, args) -> None:
     """Write the outputs ``args`` asks for."""
     order = [p for p in args.planner_order.split(",") if p]
-    summaries = summarize(scores, order)
+    sim = [s for s in scores if isinstance(s, RunScore)]
+    robot = [s for s in scores if isinstance(s, RobotScore)]
+    summaries = summarize(sim, order)
     errors = [s for s in scores if s.failed]
-    markdown = markdown_report(summaries, errors, float(config["personal_space"]))
-    write_text(args.csv, runs_csv(scores))
+    personal_space = float(config["personal_space"])
+    parts = []
+    if summaries:
+        parts.append(markdown_report(summaries, (), personal_space))
+    if robot:
+        parts.append(robot_markdown(robot, personal_space, float(config["cp_threshold"])))
+    if errors or not any(parts):
+        parts.append(markdown_report((), errors, personal_space))
+    markdown = "\n".join(p for p in parts if p)
+    robot_rows_to_csv = args.robot_csv or (args.csv if robot and not sim else None)
+    if robot and args.csv and robot_rows_to_csv is None:
+        print("score_bags: %d robot bag row%s not in %s (its columns are the simulated runs'): give --robot-csv"
+              % (len(robot), "" if len(robot) == 1 else "s", args.csv), file=sys.stderr)
+    write_text(args.csv if robot_rows_to_csv != args.csv else None, runs_csv(sim))
+    write_text(robot_rows_to_csv, robot_csv(robot))
     write_text(args.summary_csv, summary_csv(summaries))
     write_text(args.markdown, markdown)
     if args.plots:
         box_plots(summaries, args.plots, float(config["cp_threshold"]))
+        for score in robot:
+            robot_plot(score, args.plots, float(config["cp_threshold"]), float(config["personal_space"]))
     if args.json:
         for score in scores:
             print(json.dumps(score.to_json_dict(), sort_keys=False))
@@ -66,7 +96,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         config = load_scoring_config(args.config)
-        for option in ("--csv", "--summary-csv", "--markdown"):
+        if args.pedestrians:
+            config["robot"]["pedestrians"] = args.pedestrians
+        for option in ("--csv", "--robot-csv", "--summary-csv", "--markdown"):
             check_output_file(getattr(args, option[2:].replace("-", "_")), option)
         check_output_dir(args.plots, "--plots")
     except (ConfigError, OutputPathError) as exc:
@@ -77,8 +109,13 @@ def main(argv: Optional[List[str]] = None) -> int:
         print("score_bags: no bags found in %s" % ", ".join(args.paths), file=sys.stderr)
         return 1
     began = time.perf_counter()
-    scores = score_bags(bags, config, jobs=args.jobs, progress=not args.no_progress)
+    scores = score_bags(bags, config, jobs=args.jobs, progress=not args.no_progress,
+                        mode="robot" if args.robot else "auto")
     elapsed = time.perf_counter() - began
+    for score in scores:
+        if isinstance(score, RobotScore) and score.mode.startswith("no "):
+            print("score_bags: %s: %s: scored as a robot bag (no ground truth)" % (score.file, score.mode),
+                  file=sys.stderr)
     report(scores, config, args)
     failed = [s for s in scores if s.failed]
     for score in failed:

@@ -14,6 +14,21 @@ TOPICS_SCHEMA = Schema(
         "ground_truth": Field("str", "/pedestrians/ground_truth", "dra_mppi_ros/AgentArray: true pedestrians"),
         "predictions": Field("str", "/pedestrians/predictions", "dra_mppi_ros/PredictionArray, per control step"),
         "status": Field("str", "/planner/status", "dra_mppi_ros/PlannerStatus: compute time per step"),
+        "tracked": Field("str", "/pedestrians/tracked", "dra_mppi_ros/AgentArray: robot bags' pedestrians (tracker)"),
+        "reference_path": Field("str", "/reference_path", "nav_msgs/Path: robot bags' goal (its last point)"),
+        "goal": Field("str", "/move_base_simple/goal", "geometry_msgs/PoseStamped: robot bags' goal without a path"),
+    }
+)
+
+ROBOT_SCHEMA = Schema(
+    {
+        "pedestrians": Field("str", "", "dra_mppi_ros/AgentArray topic of the pedestrians (e.g. motion capture); "
+                                        "empty: topics.tracked"),
+        "robot_radius": Field("float", 0.3, "robot radius (m) of bags without /scenario", minimum=0.0),
+        "pedestrian_radius": Field("float", 0.3, "pedestrian radius (m) where the bag has none (radius 0)",
+                                   minimum=0.0),
+        "goal_tolerance": Field("float", 0.5, "the goal is reached within this distance of it (m)", minimum=0.0),
+        "stop_reasons": Field("int", 3, "most frequent braking/error reasons reported per bag", minimum=0),
     }
 )
 
@@ -23,7 +38,9 @@ SCORING_SCHEMA = Schema(
         "personal_space": Field("float", 1.2, "time within this robot-pedestrian centre distance is reported (m)",
                                 minimum=0.0),
         "cp_method": Field("str", "exact", "risk estimator of the a-posteriori CP (dra_mppi_ros.risk.METHODS)"),
-        "cp_threshold": Field("float", 0.05, "risk level drawn on the CP box plots", minimum=0.0, maximum=1.0),
+        "cp_threshold": Field("float", 0.05, "risk level sigma: CP box plots, robot bags' time above it",
+                              minimum=0.0, maximum=1.0),
+        "robot": ROBOT_SCHEMA,
     }
 )
 

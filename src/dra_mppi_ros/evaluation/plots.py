@@ -1,9 +1,10 @@
-"""Box plots of task duration and max CP per planner and pedestrian density (the paper's figures), PNG."""
+"""Box plots of task duration and max CP per planner and pedestrian density (the paper's figures), and time
+series of robot bags (CP and minimum distance over time), PNG."""
 
 from __future__ import annotations
 
 import os
-from typing import Callable, List, Optional, Sequence
+from typing import Callable, List, Optional, Sequence, Tuple
 
 from dra_mppi_ros.evaluation.aggregate import GroupSummary
 from dra_mppi_ros.evaluation.tables import method_label
@@ -11,12 +12,18 @@ from dra_mppi_ros.evaluation.tables import method_label
 _COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 
 
-def _grouped_boxplot(path: str, summaries: Sequence[GroupSummary], values: Callable[[GroupSummary], List[float]],
-                     ylabel: str, title: str, threshold: Optional[float] = None) -> None:
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _grouped_boxplot(path: str, summaries: Sequence[GroupSummary], values: Callable[[GroupSummary], List[float]],
+                     ylabel: str, title: str, threshold: Optional[float] = None) -> None:
+    plt = _pyplot()
 
     counts = sorted({s.pedestrians for s in summaries})
     planners: List[str] = []
@@ -80,3 +87,47 @@ def box_plots(summaries: Sequence[GroupSummary], directory: str, cp_threshold: O
                              "Maximum joint collision probability, %s predictions" % model, cp_threshold)
             written.append(path)
     return written
+
+
+def time_series_plot(path: str, panels: Sequence[Tuple[str, Sequence[Tuple[str, Sequence[float], Sequence[float]]],
+                                                        Optional[Tuple[float, str]]]],
+                     title: str, xlabel: str = "time [s]") -> str:
+    """Stacked panels sharing the time axis, in the style of the box plots: each panel is ``(ylabel, [(label,
+    t, values), ...], (reference level, its label) or None)`` of non-negative values (the y axis starts at 0).
+    Writes the PNG to ``path`` and returns it."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7.0, 1.0 + 2.2 * len(panels)), sharex=True, squeeze=False)
+    for ax, (ylabel, lines, reference) in zip(axes[:, 0], panels):
+        for i, (label, t, values) in enumerate(lines):
+            ax.plot(t, values, color=_COLOURS[i % len(_COLOURS)], linewidth=1.2, label=label)
+        if reference is not None:
+            ax.axhline(reference[0], color="0.3", linestyle="--", linewidth=1, label=reference[1])
+        ax.set_ylabel(ylabel)
+        ax.set_ylim(bottom=0.0)  # both robot series are non-negative (CP, distance)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+    axes[-1, 0].set_xlabel(xlabel)
+    axes[0, 0].set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def robot_plot(score, directory: str, cp_threshold: float, personal_space: float) -> Optional[str]:
+    """``<bag name>_robot.png`` in ``directory``: the a-posteriori CP per control step and the centre distance
+    to the nearest pedestrian over time, of a scored :class:`~dra_mppi_ros.evaluation.robot.RobotScore`
+    (None for an error row)."""
+    series = score.series
+    if score.failed or series is None:
+        return None
+    os.makedirs(directory, exist_ok=True)
+    name = os.path.basename(os.path.normpath(score.file))
+    name = name[:-len(".bag")] if name.endswith(".bag") else name
+    label = method_label(score.planner)
+    return time_series_plot(
+        os.path.join(directory, "%s_robot.png" % name),
+        [("CP (a posteriori)", [(label, series.cp_time, series.cp)], (cp_threshold, "σ = %g" % cp_threshold)),
+         ("min distance [m]", [("nearest pedestrian (%s)" % score.pedestrians_topic, series.distance_time,
+                                series.min_distance)], (personal_space, "%g m" % personal_space))],
+        "%s: CP and distance to the nearest pedestrian" % name)
