@@ -319,3 +319,60 @@ def test_inputs_in_another_frame_are_transformed_or_rejected(node):
     node.clock[0] = 100.6
     node._control_step(None)
     assert "odometry rejected: frame_id is empty" in last(node.status_pub).reason
+
+
+def _transform(parent, child, t, x, y, yaw):
+    import rospy
+    from geometry_msgs.msg import TransformStamped
+
+    tf = TransformStamped()
+    tf.header.frame_id, tf.child_frame_id, tf.header.stamp = parent, child, rospy.Time.from_sec(t)
+    tf.transform.translation.x, tf.transform.translation.y = x, y
+    tf.transform.rotation.z, tf.transform.rotation.w = np.sin(yaw / 2), np.cos(yaw / 2)
+    return tf
+
+
+def test_the_same_predictions_in_another_frame_give_the_same_plan(node):
+    from dra_mppi_ros.frames import Pose2D
+    from dra_mppi_ros.ros import conversions
+
+    commands = []
+    for frame in ("odom", "map"):
+        node.planner.reset()
+        node._prediction.clear()
+        pred = _prediction(100.0)
+        pred.means[0, 0, :, 1] = 0.4  # close to the robot's line: it matters
+        if frame == "map":  # the same forecast expressed in map, which is odom rotated by 30 deg and shifted
+            pose = Pose2D(2.0, -1.0, np.pi / 6)
+            inverse = Pose2D(*(-pose.rotation.T @ np.array([pose.x, pose.y])), -pose.yaw)
+            pred = inverse.prediction(pred, "map")
+            node.frames.buffer.set_transform(_transform("odom", "map", 100.0, 2.0, -1.0, np.pi / 6), "test")
+        msg = conversions.prediction_array(pred)
+        msg.header.frame_id = frame
+        feed(node, 100.0, prediction=False)
+        node._predictions(msg)
+        node._control_step(None)
+        commands.append((last(node.cmd_pub).linear.x, last(node.cmd_pub).angular.z, last(node.status_pub).cp_max))
+    assert commands[0][2] > 1e-4  # the agent mattered (CP of the plan)
+    np.testing.assert_allclose(commands[0], commands[1], atol=1e-5)
+
+
+def test_the_robot_pose_can_come_from_tf(ros_env, monkeypatch):
+    import rospy
+
+    from dra_mppi_ros.planning import make_planner, validate_planner_config
+    from dra_mppi_ros.ros import conversions
+    from dra_mppi_ros.ros.planner_node import PLANNER_NODE_SCHEMA, PlannerNode
+
+    monkeypatch.setattr(rospy.Time, "now", staticmethod(lambda: rospy.Time.from_sec(50.0)))
+    config = validate_planner_config({"device": "cpu", "num_samples": 16, "horizon": 5, "top_samples": 4,
+                                      "reference": {"path": [[0.0, 0.0], [30.0, 0.0]]}})
+    params = PLANNER_NODE_SCHEMA.validate({"pose_source": "tf", "base_frame": "base_footprint"})
+    n = PlannerNode(params, config, planner=make_planner(config), connect=False)
+    msg = conversions.odometry(50.0, [0.0, 0.0, 0.0, 1.2, 0.1])  # a wheel odometry that drifted to (0, 0)
+    n._odometry(msg)
+    assert n.latest_state() is None and "no transform base_footprint -> odom" in n._odom.rejected
+    n.frames.buffer.set_transform(_transform("odom", "base_footprint", 50.0, 5.0, 1.0, 0.3), "test")
+    n._odometry(msg)
+    stamp, state = n.latest_state()
+    np.testing.assert_allclose(state, [5.0, 1.0, 0.3, 1.2, 0.1], atol=1e-9)

@@ -55,6 +55,7 @@ from dra_mppi_ros.ros.diagnostics import DIAGNOSTICS_SCHEMA, start_diagnostics
 from dra_mppi_ros.ros.goals import GOALS_SCHEMA, start_goals
 from dra_mppi_ros.ros.guards import FrameResolver, safe_timer
 from dra_mppi_ros.ros.params import check_recorded_run, core_config, node_parameters, run_node, wait_for_scenario
+from dra_mppi_ros.ros.reconfigure import PlannerTuning
 from dra_mppi_ros.simulation.closed_loop import planner_config_for, status_fields
 from dra_mppi_ros.timing import ClockMonitor, InputSlot, StampPolicy
 from dra_mppi_ros.types import MixturePrediction
@@ -74,6 +75,12 @@ PLANNER_NODE_SCHEMA = Schema(
         "require_predictions": Field("bool", True, "brake until predictions arrive (false: plan without agents)"),
         "reference_topic": Field("str", "/reference_path", "nav_msgs/Path topic replacing the reference path"),
         "frame_id": Field("str", "odom", "planning frame (inputs in other frames are transformed with tf2)"),
+        "pose_source": Field("str", "odom", "robot pose from the odometry message, or from tf (frame_id -> "
+                             "base_frame at the odometry stamp; the velocity still from odometry)",
+                             choices=("odom", "tf")),
+        "base_frame": Field("str", "base_link", "robot frame looked up in tf with pose_source: tf"),
+        "tuning": Field("dict", {}, "live-tuned values (dynamic_reconfigure ~tuning; the node writes its "
+                        "configuration's values here at start-up, replacing any left from before)"),
         "use_scenario": Field("bool", False, "take path, goal, walls and overrides from the latched /scenario"),
         "scenario_timeout": Field("float", 60.0, "wall seconds to wait for /scenario", minimum=0.0),
         "torch_threads": Field("int", 1, "torch.set_num_threads before the planner is built (0: torch's default; "
@@ -110,6 +117,7 @@ class PlannerNode:
         policy = StampPolicy(params["stale_timeout"], params["future_tolerance"])
         self._x_range = x_range
         self._data_lock = threading.Lock()
+        self._plan_lock = threading.Lock()  # a planning step, or a live retune between two steps
         self._publish_lock = threading.Lock()
         self._odom: InputSlot[np.ndarray] = InputSlot("odometry", policy)
         self._prediction: InputSlot[MixturePrediction] = InputSlot("predictions", policy)
@@ -137,6 +145,7 @@ class PlannerNode:
             self.subs.append(rospy.Subscriber(params["reference_topic"], Path, self._reference, queue_size=1))
         self.goals = start_goals(self, params["goals"])
         self.diagnostics = start_diagnostics(self, params["diagnostics"])
+        self.tuning = PlannerTuning(self.retune, self.planner.live_values)
         rospy.on_shutdown(self._on_shutdown)
         self.timer = safe_timer(1.0 / params["rate"], self._control_step, "control step")
         self.watchdog = safe_timer(1.0 / params["watchdog_rate"], self._watch, "watchdog")
@@ -199,7 +208,11 @@ class PlannerNode:
         stamp = conversions.to_seconds(msg.header.stamp)
         try:
             state = conversions.odometry_to_state(msg)
-            state = self.frames.pose(msg.header.frame_id, stamp).state(state)
+            if self.params["pose_source"] == "tf":  # the pose from tf, the velocity from the odometry
+                pose = self.frames.pose(self.params["base_frame"], stamp)
+                state[:3] = (pose.x, pose.y, pose.yaw)
+            else:
+                state = self.frames.pose(msg.header.frame_id, stamp).state(state)
         except ValueError as exc:  # MessageError, FrameError
             self._refused(self._odom, str(exc), discard=False)
             return
@@ -242,6 +255,12 @@ class PlannerNode:
         with self._data_lock:
             item = self._odom.item
         return None if item is None else (item.stamp, item.value.copy())
+
+    def retune(self, changes: Dict[str, Any]) -> Dict[str, Any]:
+        """Live tuning (dynamic_reconfigure): :meth:`MppiPlanner.retune` between two control steps; raises
+        ``ConfigError`` (nothing changed) when a value is rejected."""
+        with self._plan_lock:
+            return self.planner.retune(changes)
 
     def set_path(self, points: np.ndarray, goal: Optional[np.ndarray] = None) -> None:
         """Replace the reference path (planning frame) and its goal before the next step (the control thread
@@ -336,7 +355,8 @@ class PlannerNode:
             if self._reset_pending:
                 self._reset_pending = False
                 self.planner.reset()
-            result = self.planner.plan(state, prediction, stamp)
+            with self._plan_lock:
+                result = self.planner.plan(state, prediction, stamp)
             command = (float(result.command[0]), float(result.command[1]))
             if not all(np.isfinite(command)):
                 raise FloatingPointError("non-finite command %r" % (command,))
