@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from dra_mppi_ros.tools import benchmark_perception
+from dra_mppi_ros.bench import perception as benchmark_perception
 
 
 def test_benchmark_prints_json_lines_for_tracker_and_predictors(capsys):

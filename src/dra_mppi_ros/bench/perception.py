@@ -107,7 +107,7 @@ def run(repeats: int = 400, seed: int = 0, pedestrians: int = 20, agents: int = 
     ]
 
 
-def main(argv: Optional[Sequence[str]] = None) -> None:
+def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=400, help="timed calls per benchmark")
     parser.add_argument("--pedestrians", type=int, default=20, help="tracked pedestrians")
@@ -116,3 +116,4 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     args = parser.parse_args(argv)
     for record in run(args.repeats, args.seed, args.pedestrians, args.agents):
         print(json.dumps(record), flush=True)
+    return 0

@@ -87,8 +87,3 @@ def main(argv: Optional[List[str]] = None) -> int:
     for error in failed[:5]:
         print(error, file=sys.stderr)
     return 1 if failed else 0
-
-
-def run() -> None:
-    """Entry point of ``scripts/benchmark_scoring``."""
-    sys.exit(main())

@@ -49,7 +49,7 @@ def time_episodes(scenario_file: str, planner: str, runs: int) -> dict:
                 sim_s_per_run=float(np.mean(sim_s)), outcomes=outcomes)
 
 
-def main(argv: Optional[Sequence[str]] = None) -> None:
+def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog="benchmark_simulation", description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default=config_path(os.path.join("scenarios", "corridor_8_unimodal.yaml")))
     parser.add_argument("--planner", default="dra_mppi", help="a registered planner (planning.planner_names())")
@@ -75,3 +75,4 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
                           "sim_s_per_run": round(result["sim_s_per_run"], 2), "outcomes": result["outcomes"],
                           "extrapolated_minutes_100_runs": round(minutes_100, 2), "jobs": args.jobs,
                           "target_minutes_100_runs": 10.0}))
+    return 0

@@ -1,1 +1,3 @@
-"""Developer tooling that must run with the bare system interpreter (stdlib only)."""
+"""Set-up tooling. :mod:`.system_packages` runs with the bare system interpreter before any virtual
+environment exists, so it imports the standard library only; :mod:`.check_setup` runs in the set-up
+environment and imports numpy, torch, rospy and the generated messages to report on them."""
