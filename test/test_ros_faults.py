@@ -3,39 +3,24 @@ as a whole (a node's configuration error, a recorder that cannot open its bag)."
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
-from test_ros_integration import start, stop, tail
+from ros_driver import run_with_driver
+from test_ros_integration import stop, tail
 
 REPO = Path(__file__).resolve().parents[1]
 
-DRIVER = textwrap.dedent(
-    """
-    import json, math, sys, time
-    import rosgraph, rosnode, rospy
+DRIVER = """
+    import rosnode
     from geometry_msgs.msg import PoseArray, Twist
     from nav_msgs.msg import Odometry, Path
-    from rosgraph_msgs.msg import Clock
     from dra_mppi_ros.msg import PlannerStatus, PredictionArray
-    from dra_mppi_ros.ros import conversions
 
-    def say(**fields):
-        print(json.dumps(fields), flush=True)
-
-    master = rosgraph.Master("/driver")
-    deadline = time.time() + 60
-    while not master.hasParam("/use_sim_time"):
-        assert time.time() < deadline, "no /use_sim_time"
-        time.sleep(0.1)
-    rospy.init_node("driver")
-    clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
     odom_pub = rospy.Publisher("/odom", Odometry, queue_size=10)
     det_pub = rospy.Publisher("/pedestrians/detections", PoseArray, queue_size=10)
     path_pub = rospy.Publisher("/reference_path", Path, queue_size=1, latch=True)
@@ -85,7 +70,6 @@ DRIVER = textwrap.dedent(
     alive = sorted(n for n in ("/tracker", "/predictor", "/planner") if rosnode.rosnode_ping(n, max_count=1))
     say(log=log, alive=alive)
     """
-)
 
 
 def _phase(log, kind, phase):
@@ -94,19 +78,8 @@ def _phase(log, kind, phase):
 
 def test_future_stamps_and_a_clock_jump_through_robot_launch(roscore, tmp_path):
     """robot.launch (tracker, predictor, planner) on a /clock the test owns."""
-    launch = driver = None
-    try:
-        launch = start(["roslaunch", "dra_mppi_ros", "robot.launch", "use_sim_time:=true", "output:=screen"],
-                       roscore, tmp_path / "launch.log")
-        driver = subprocess.Popen([sys.executable, "-c", DRIVER], env=roscore, stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True, start_new_session=True)
-        out, _ = driver.communicate(timeout=180)
-    finally:
-        stop(driver)
-        stop(launch)
-    lines = [line for line in out.splitlines() if line.startswith("{")]
-    assert lines, out[-3000:] + "\n" + tail(tmp_path / "launch.log")
-    report = json.loads(lines[-1])
+    report = run_with_driver(roscore, tmp_path, ["roslaunch", "dra_mppi_ros", "robot.launch", "use_sim_time:=true",
+                                                 "output:=screen"], DRIVER)
     log = report["log"]
     assert report["alive"] == ["/planner", "/predictor", "/tracker"], (report["alive"], tail(tmp_path / "launch.log"))
 

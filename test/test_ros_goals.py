@@ -13,41 +13,23 @@ launch, so these survive robot.launch's ``clear_params``).
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-import textwrap
+from ros_driver import run_with_driver
+from test_ros_integration import tail
 
-from test_ros_integration import start, stop, tail
-
-DRIVER = textwrap.dedent(
-    """
-    import json, math, sys, threading, time
-    import actionlib, rosgraph, rospy
+DRIVER = """
+    import actionlib
     from actionlib_msgs.msg import GoalStatus
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseArray, PoseStamped, Twist
     from move_base_msgs.msg import MoveBaseAction, MoveBaseGoal
     from nav_msgs.msg import Odometry
-    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
     from dra_mppi_ros.msg import PlannerStatus
-    from dra_mppi_ros.ros import conversions
 
     MODE = sys.argv[1]
     PEDESTRIANS = [[4.0, 3.2], [11.0, -3.2]]
     STATES = {v: k for k, v in vars(GoalStatus).items() if k.isupper() and isinstance(v, int)}
 
-    def say(**fields):
-        print(json.dumps(fields), flush=True)
-
-    master = rosgraph.Master("/driver")
-    deadline = time.time() + 60
-    while not master.hasParam("/use_sim_time"):
-        assert time.time() < deadline, "no /use_sim_time"
-        time.sleep(0.1)
-    rospy.init_node("driver")
-    clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
     odom_pub = rospy.Publisher("/odom", Odometry, queue_size=10)
     det_pub = rospy.Publisher("/pedestrians/detections", PoseArray, queue_size=10)
     goal_pub = rospy.Publisher("/move_base_simple/goal", PoseStamped, queue_size=1)
@@ -170,7 +152,6 @@ DRIVER = textwrap.dedent(
     world["run"] = False
     say(report=report)
     """
-)
 
 WRAPPER = """<launch>
   <include file="$(find dra_mppi_ros)/launch/robot.launch">
@@ -189,18 +170,9 @@ WRAPPER = """<launch>
 def _run(roscore, tmp_path, mode, goals):
     launch_file = tmp_path / "goals.launch"
     launch_file.write_text(WRAPPER.format(goals=goals))
-    launch = driver = None
-    try:
-        launch = start(["roslaunch", str(launch_file)], roscore, tmp_path / "launch.log")
-        driver = subprocess.Popen([sys.executable, "-c", DRIVER, mode], env=roscore, stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True, start_new_session=True)
-        out, _ = driver.communicate(timeout=150)
-    finally:
-        stop(driver)
-        stop(launch)
-    lines = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
-    assert lines and "report" in lines[-1], out[-4000:] + "\n" + tail(tmp_path / "launch.log")
-    return lines[-1]["report"], tail(tmp_path / "launch.log")
+    last = run_with_driver(roscore, tmp_path, ["roslaunch", str(launch_file)], DRIVER, mode, timeout=150)
+    assert "report" in last, (last, tail(tmp_path / "launch.log"))
+    return last["report"], tail(tmp_path / "launch.log")
 
 
 def test_a_simple_goal_is_reached_and_diagnostics_follow_the_inputs(roscore, tmp_path):

@@ -2,33 +2,17 @@
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
-from test_ros_integration import start, stop, tail
+from ros_driver import run_with_driver
 
 LAUNCH = Path(__file__).resolve().parent / "launch" / "two_robots.launch"
 
-DRIVER = textwrap.dedent(
-    """
-    import json, math, time
-    import rosgraph, rospy
+DRIVER = """
     from geometry_msgs.msg import PoseArray, Twist
     from nav_msgs.msg import Odometry, Path
-    from rosgraph_msgs.msg import Clock
     from dra_mppi_ros.msg import PlannerStatus
-    from dra_mppi_ros.ros import conversions
 
-    master = rosgraph.Master("/driver")
-    deadline = time.time() + 60
-    while not master.hasParam("/use_sim_time"):
-        assert time.time() < deadline, "no /use_sim_time"
-        time.sleep(0.1)
-    rospy.init_node("driver")
-    clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
     # robot1 drives +x from (0, 0), robot2 drives -x from (0, 10): each along its own reference path
     robots = {"robot1": {"x": 0.0, "y": 0.0, "yaw": 0.0, "path": [[0.0, 0.0], [40.0, 0.0]]},
               "robot2": {"x": 0.0, "y": 10.0, "yaw": math.pi, "path": [[0.0, 10.0], [-40.0, 10.0]]}}
@@ -71,25 +55,12 @@ DRIVER = textwrap.dedent(
         time.sleep(0.05)
     state = master.getSystemState()
     publishers = {topic: sorted(nodes) for topic, nodes in state[0]}
-    print(json.dumps({"robots": {n: [r["x"], r["y"]] for n, r in robots.items()}, "publishers": publishers,
-                      "statuses": statuses}), flush=True)
+    say(robots={n: [r["x"], r["y"]] for n, r in robots.items()}, publishers=publishers, statuses=statuses)
     """
-)
 
 
 def test_two_namespaced_stacks_drive_each_robot_from_its_own_planner(roscore, tmp_path):
-    launch = driver = None
-    try:
-        launch = start(["roslaunch", str(LAUNCH), "output:=screen"], roscore, tmp_path / "launch.log")
-        driver = subprocess.Popen([sys.executable, "-c", DRIVER], env=roscore, stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True, start_new_session=True)
-        out, _ = driver.communicate(timeout=180)
-    finally:
-        stop(driver)
-        stop(launch)
-    lines = [line for line in out.splitlines() if line.startswith("{")]
-    assert lines, out[-3000:] + "\n" + tail(tmp_path / "launch.log")
-    report = json.loads(lines[-1])
+    report = run_with_driver(roscore, tmp_path, ["roslaunch", str(LAUNCH), "output:=screen"], DRIVER)
     publishers = report["publishers"]
     for name in ("robot1", "robot2"):
         assert publishers["/%s/cmd_vel" % name] == ["/%s/planner" % name], publishers

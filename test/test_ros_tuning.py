@@ -1,33 +1,16 @@
 """Live tuning through a real roscore: dynamic_reconfigure changes sigma and the estimator of a running
-planner, and an invalid value is refused (the old one stays); the robot pose from tf (pose_source: tf)."""
+planner, and an invalid value is refused (the old one stays)."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-import textwrap
+from ros_driver import run_with_driver
 
-from test_ros_integration import start, stop, tail
-
-DRIVER = textwrap.dedent(
-    """
-    import json, math, threading, time
-    import rosgraph, rospy
+DRIVER = """
     import dynamic_reconfigure.client
     from geometry_msgs.msg import PoseArray, Twist
     from nav_msgs.msg import Odometry, Path
-    from rosgraph_msgs.msg import Clock
     from dra_mppi_ros.msg import PlannerStatus
-    from dra_mppi_ros.ros import conversions
 
-    master = rosgraph.Master("/driver")
-    deadline = time.time() + 60
-    while not master.hasParam("/use_sim_time"):
-        assert time.time() < deadline
-        time.sleep(0.1)
-    rospy.init_node("driver")
-    clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
     odom_pub = rospy.Publisher("/odom", Odometry, queue_size=10)
     det_pub = rospy.Publisher("/pedestrians/detections", PoseArray, queue_size=10)
     path_pub = rospy.Publisher("/reference_path", Path, queue_size=1, latch=True)
@@ -75,26 +58,14 @@ DRIVER = textwrap.dedent(
         det_pub.publish(conversions.pose_array(t, [[x + 8.0, 2.0]]))
         time.sleep(0.05)
     keys = ("risk_threshold", "estimator", "v_ref")
-    print(json.dumps({"answers": {k: {n: a[n] for n in keys} for k, a in answers.items()},
-                      "estimators": {k: sorted(v) for k, v in estimators.items()}}), flush=True)
+    say(answers={k: {n: a[n] for n in keys} for k, a in answers.items()},
+        estimators={k: sorted(v) for k, v in estimators.items()})
     """
-)
 
 
 def test_dynamic_reconfigure_retunes_a_running_planner_and_refuses_invalid_values(roscore, tmp_path):
-    launch = driver = None
-    try:
-        launch = start(["roslaunch", "dra_mppi_ros", "robot.launch", "use_sim_time:=true", "output:=screen"],
-                       roscore, tmp_path / "launch.log")
-        driver = subprocess.Popen([sys.executable, "-c", DRIVER], env=roscore, stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True, start_new_session=True)
-        out, _ = driver.communicate(timeout=240)
-    finally:
-        stop(driver)
-        stop(launch)
-    lines = [line for line in out.splitlines() if line.startswith("{")]
-    assert lines, out[-3000:] + "\n" + tail(tmp_path / "launch.log")
-    report = json.loads(lines[-1])
+    report = run_with_driver(roscore, tmp_path, ["roslaunch", "dra_mppi_ros", "robot.launch", "use_sim_time:=true",
+                                                 "output:=screen"], DRIVER, timeout=240)
     answers, estimators = report["answers"], report["estimators"]
     assert answers["initial"] == {"risk_threshold": 0.05, "estimator": "exact", "v_ref": 2.0}  # what runs
     assert answers["sigma"]["risk_threshold"] == 0.1

@@ -39,6 +39,7 @@ from geometry_msgs.msg import PoseStamped
 from dra_mppi_ros.configuration import Field, Schema
 from dra_mppi_ros.planning.reference import ReferencePath
 from dra_mppi_ros.ros import conversions
+from dra_mppi_ros.ros.guards import safe_timer
 
 GOALS_SCHEMA = Schema(
     {
@@ -325,4 +326,17 @@ def start_goals(node: Any, params: Dict[str, Any]) -> Optional[GoalManager]:
     node.step_listeners.append(manager.on_step)
     manager.subscriber = rospy.Subscriber(SIMPLE, PoseStamped, manager.on_simple_goal, queue_size=1)
     server.start()
+    _survive_clock_jumps(server.action_server)
     return manager
+
+
+def _survive_clock_jumps(action_server: Any) -> None:
+    """actionlib publishes the goals' status from a ``rospy.Timer`` without ``reset``, whose thread dies at a
+    backwards clock jump (``rosbag play -l --clock``, a simulation reset): from then on clients see no status.
+    Replace it by a :func:`~dra_mppi_ros.ros.guards.safe_timer` of the same period."""
+    old = getattr(action_server, "status_timer", None)
+    if old is None:
+        return
+    old.shutdown()
+    action_server.status_timer = safe_timer(old._period.to_sec(), action_server.publish_status_async,
+                                            "action status")
