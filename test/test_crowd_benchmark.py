@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from dra_mppi_ros.simulation import benchmark
+from dra_mppi_ros.bench import simulation as benchmark
 
 
 def test_benchmark_prints_one_json_line_per_crowd_size_and_model(capsys, monkeypatch):

@@ -6,8 +6,8 @@
 - :mod:`.collision_probability`: the a-posteriori joint CP per control step.
 - :mod:`.scoring`: :func:`score_bags` over many bags in worker processes, failures as error rows.
 - :mod:`.aggregate`, :mod:`.tables`, :mod:`.plots`: Tables I/II (markdown, CSV) and box plots.
-- :mod:`.cli` (``scripts/score_bags``), :mod:`.experiments` (``scripts/run_paper_experiments``),
-  :mod:`.benchmark` (``scripts/benchmark_scoring``); :mod:`.synthetic` writes bags with known content;
+- :mod:`.cli` (``scripts/score_bags``), :mod:`.experiments` (``scripts/run_paper_experiments``);
+  :mod:`.synthetic` writes bags with known content (``scripts/benchmark_scoring``: :mod:`dra_mppi_ros.bench.scoring`);
   :mod:`.paper_reference` holds the paper's figures, :mod:`.provenance` the commit and machine.
 """
 

@@ -10,7 +10,7 @@ Modules (imported explicitly; this package imports nothing, so ``simulation.scen
 - :mod:`.perception`: simulated detector, tracker + predictor pipeline;
 - :mod:`.closed_loop`: :func:`~.closed_loop.run_episode` -> :class:`~.closed_loop.EpisodeOutcome`, one run
   recorded as a bag;
-- :mod:`.runner`: the ``run_experiments`` CLI; :mod:`.benchmark`: ``benchmark_simulation``.
+- :mod:`.runner`: the ``run_experiments`` CLI (``benchmark_simulation`` is :mod:`dra_mppi_ros.bench.simulation`).
 """
 
 from __future__ import annotations
