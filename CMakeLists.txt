@@ -31,12 +31,14 @@ catkin_install_python(
   scripts/benchmark_simulation
   scripts/benchmark_scoring
   scripts/check_setup
+  scripts/compare_replays
   scripts/risk_accuracy
   scripts/run_experiments
   scripts/run_paper_experiments
   scripts/demo
   scripts/planner_node
   scripts/predictor_node
+  scripts/replay
   scripts/score_bags
   scripts/simulator_node
   scripts/tracker_node

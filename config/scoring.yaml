@@ -9,6 +9,7 @@ topics:                              # names in the bag (the topic contract's de
   tracked: /pedestrians/tracked      # dra_mppi_ros/AgentArray, robot bags: the pedestrians (tracker output)
   reference_path: /reference_path    # nav_msgs/Path, robot bags: the goal is its last point (optional)
   goal: /move_base_simple/goal       # geometry_msgs/PoseStamped, robot bags: the goal without a path (optional)
+  plan: /planner/plan                # nav_msgs/Path, the plan of each step (compare_replays: its CP)
 personal_space: 1.2                  # "time within" this robot-pedestrian centre distance (m), proxemics' personal zone
 cp_method: exact                     # risk estimator for the a-posteriori CP (dra_mppi_ros.risk.METHODS)
 cp_threshold: 0.05                   # risk level sigma: CP box plots, robot bags' time above it (paper: 0.05)

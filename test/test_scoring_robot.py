@@ -217,3 +217,18 @@ def test_reasons_are_grouped_without_their_numbers():
     assert normalise_reason(" clock jumped back 95.00 s: inputs dropped") == "clock jumped back # s: inputs dropped"
     assert normalise_reason("prediction invalid: agent 3 radius negative (-0.3 m)") == \
         "prediction invalid: agent # radius negative (# m)"
+
+
+def test_robot_scoring_and_compare_import_no_ros():
+    """Robot bags and replay comparisons are scored on a laptop without ROS, as simulated runs are."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys, dra_mppi_ros.evaluation.robot, dra_mppi_ros.evaluation.compare, "
+            "dra_mppi_ros.evaluation.predictions; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('rospy', 'genpy', 'roslib')]; assert not bad, bad")
+    src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
+    result = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=src), capture_output=True,
+                            text=True)
+    assert result.returncode == 0, result.stderr

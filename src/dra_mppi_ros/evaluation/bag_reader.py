@@ -45,9 +45,15 @@ from dra_mppi_ros.evaluation.errors import (
     UnfinishedRecordingError,
     UnstampedError,
 )
-from dra_mppi_ros.evaluation.predictions import PredictionStep, PredictionStructureError, prediction_step
+from dra_mppi_ros.evaluation.predictions import (
+    PredictionStep,
+    PredictionStructureError,
+    check_record,
+    step_from_checked,
+)
 from dra_mppi_ros.evaluation.records import MESSAGE_RECORDS, RAW_DECODERS, header_stamp
 from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.types import MixturePrediction
 
 __all__ = [
     "ACTIVE_SUFFIX", "CrowdTrack", "OdometryTrack", "PredictionStep", "RobotRecording", "RunRecording", "StatusTrack",
@@ -93,7 +99,7 @@ class StatusTrack:
     """Planner diagnostics: ``stamps`` [Q] s, ``compute_time`` [Q] s, ``status`` [Q] codes, ``planners``
     (distinct planner names seen, in order of appearance), ``reasons`` [Q], ``commands`` [Q, 2] (v m/s,
     omega rad/s: the set-point of each step), ``cp_first`` [Q] (the planner's CP of its plan's first step;
-    -1 where not computed)."""
+    -1 where not computed), ``prediction_age`` [Q] s (age of the forecast the step used; negative: none)."""
 
     stamps: np.ndarray
     compute_time: np.ndarray
@@ -102,6 +108,7 @@ class StatusTrack:
     reasons: List[str] = field(default_factory=list)
     commands: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     cp_first: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    prediction_age: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass
@@ -130,7 +137,8 @@ class RobotRecording:
     tracker's output or motion capture), ``status`` empty when the bag has no planner status, ``goal`` [2] m or
     None (``goal_source``: ``scenario``, the topic it came from, or ''), ``scenario`` when the bag has one
     (``--robot`` on a simulated run: its radii and goal are used), ``mode_reason`` why it was read as a robot
-    bag (``no /scenario`` or ``--robot``)."""
+    bag (``no /scenario`` or ``--robot``). ``forecasts`` [J]: per prediction message the whole checked forecast
+    (None where unsafe), ``plans``: ``(stamp, xy [T+1, 2])`` of each ``/planner/plan`` message."""
 
     path: str
     odom: OdometryTrack
@@ -142,6 +150,8 @@ class RobotRecording:
     goal: Optional[np.ndarray] = None
     goal_source: str = ""
     mode_reason: str = ""
+    forecasts: List[Optional[MixturePrediction]] = field(default_factory=list)
+    plans: List[Tuple[float, np.ndarray]] = field(default_factory=list)
 
     @property
     def planner(self) -> str:
@@ -167,7 +177,7 @@ class _Selection:
 
 #: Types a robot bag's optional roles must have (rosbags' names, without the ``/msg/`` part).
 _ROBOT_TYPES = {"pedestrians": "dra_mppi_ros/AgentArray", "reference_path": "nav_msgs/Path",
-                "goal": "geometry_msgs/PoseStamped"}
+                "goal": "geometry_msgs/PoseStamped", "plan": "nav_msgs/Path"}
 
 
 def _has_messages(available: Mapping[str, Any], topic: str) -> bool:
@@ -190,7 +200,8 @@ def _robot_selection(path: str, config: Mapping[str, Any], available: Mapping[st
     topics = config["topics"]
     pedestrians = config["robot"]["pedestrians"] or topics["tracked"]
     roles = {"odom": topics["odom"], "predictions": topics["predictions"], "pedestrians": pedestrians,
-             "status": topics["status"], "reference_path": topics["reference_path"], "goal": topics["goal"]}
+             "status": topics["status"], "reference_path": topics["reference_path"], "goal": topics["goal"],
+             "plan": topics["plan"]}
     if _has_messages(available, topics["scenario"]):
         roles["scenario"] = topics["scenario"]
     for role, expected in _ROBOT_TYPES.items():
@@ -317,17 +328,21 @@ def _robot_recording(path: str, selection: _Selection, messages: Dict[str, List[
         goal, source = scenario.goal.copy(), "scenario"
     else:
         goal, source = _goal(path, messages, topics)
+    forecasts: List[Optional[MixturePrediction]] = []
     return RobotRecording(
         path=path,
         odom=_odometry(path, messages["odom"], topics["odom"]),
         pedestrians=_crowd(path, messages["pedestrians"], topics["pedestrians"]),
-        predictions=_prediction_steps(path, messages["predictions"], topics["predictions"]),
+        predictions=_prediction_steps(path, messages["predictions"], topics["predictions"], forecasts),
         status=_status(messages["status"]),
         pedestrians_topic=topics["pedestrians"],
         scenario=scenario,
         goal=goal,
         goal_source=source,
         mode_reason=selection.reason,
+        forecasts=forecasts,
+        plans=[(header_stamp(m.header), np.array([(p.pose.position.x, p.pose.position.y) for p in m.poses],
+                                                 dtype=float).reshape(-1, 2)) for m in messages.get("plan", [])],
     )
 
 
@@ -500,16 +515,20 @@ def _crowd(path: str, records: List[Tuple[float, List[Tuple[int, float, float, f
     return CrowdTrack(stamps[order], ids_unsorted[by_id], positions[order][:, by_id], radii[by_id])
 
 
-def _prediction_steps(path: str, records: List[Tuple[float, List[Tuple[Any, ...]]]], topic: str
-                      ) -> List[PredictionStep]:
+def _prediction_steps(path: str, records: List[Tuple[float, List[Tuple[Any, ...]]]], topic: str,
+                      forecasts: Optional[List[Optional[MixturePrediction]]] = None) -> List[PredictionStep]:
     """Each record decoded and checked as the planner does (:mod:`.predictions`); a message whose arrays do not
-    fit together is an InvalidMessageError, as the planner node rejects it."""
+    fit together is an InvalidMessageError, as the planner node rejects it. ``forecasts``: filled with each
+    whole checked forecast (None where unsafe)."""
     steps = []
     for stamp, agents in records:
         try:
-            steps.append(prediction_step(stamp, agents))
+            _, checked = check_record(stamp, agents)
         except PredictionStructureError as exc:
             raise InvalidMessageError(path, "%s at t=%.3f s: %s" % (topic, stamp, exc)) from None
+        steps.append(step_from_checked(checked, bool(agents)))
+        if forecasts is not None:
+            forecasts.append(checked.prediction if checked.safe else None)
     return steps
 
 
@@ -524,5 +543,6 @@ def _status(msgs: List[Any]) -> StatusTrack:
     codes = np.array([m.status for m in msgs], dtype=np.int64)
     commands = np.array([(m.command.linear.x, m.command.angular.z) for m in msgs], dtype=float).reshape(-1, 2)
     cp_first = np.array([m.cp_first for m in msgs], dtype=float)
+    age = np.array([m.prediction_age for m in msgs], dtype=float)
     return StatusTrack(stamps[order], compute[order], codes[order], planners, [msgs[i].reason for i in order],
-                       commands[order], cp_first[order])
+                       commands[order], cp_first[order], age[order])

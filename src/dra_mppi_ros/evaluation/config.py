@@ -17,6 +17,7 @@ TOPICS_SCHEMA = Schema(
         "tracked": Field("str", "/pedestrians/tracked", "dra_mppi_ros/AgentArray: robot bags' pedestrians (tracker)"),
         "reference_path": Field("str", "/reference_path", "nav_msgs/Path: robot bags' goal (its last point)"),
         "goal": Field("str", "/move_base_simple/goal", "geometry_msgs/PoseStamped: robot bags' goal without a path"),
+        "plan": Field("str", "/planner/plan", "nav_msgs/Path: the planned trajectory per step (compare_replays)"),
     }
 )
 

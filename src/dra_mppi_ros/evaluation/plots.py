@@ -6,6 +6,8 @@ from __future__ import annotations
 import os
 from typing import Callable, List, Optional, Sequence, Tuple
 
+import numpy as np
+
 from dra_mppi_ros.evaluation.aggregate import GroupSummary
 from dra_mppi_ros.evaluation.tables import method_label
 
@@ -93,7 +95,7 @@ def time_series_plot(path: str, panels: Sequence[Tuple[str, Sequence[Tuple[str, 
                                                         Optional[Tuple[float, str]]]],
                      title: str, xlabel: str = "time [s]") -> str:
     """Stacked panels sharing the time axis, in the style of the box plots: each panel is ``(ylabel, [(label,
-    t, values), ...], (reference level, its label) or None)`` of non-negative values (the y axis starts at 0).
+    t, values), ...], (reference level, its label) or None)`` (the y axis starts at 0 where no value is negative).
     Writes the PNG to ``path`` and returns it."""
     plt = _pyplot()
     fig, axes = plt.subplots(len(panels), 1, figsize=(7.0, 1.0 + 2.2 * len(panels)), sharex=True, squeeze=False)
@@ -103,7 +105,9 @@ def time_series_plot(path: str, panels: Sequence[Tuple[str, Sequence[Tuple[str, 
         if reference is not None:
             ax.axhline(reference[0], color="0.3", linestyle="--", linewidth=1, label=reference[1])
         ax.set_ylabel(ylabel)
-        ax.set_ylim(bottom=0.0)  # both robot series are non-negative (CP, distance)
+        finite = [v for _, _, values in lines for v in np.asarray(values, dtype=float).ravel() if np.isfinite(v)]
+        if finite and min(finite) >= 0.0:
+            ax.set_ylim(bottom=0.0)  # CP, distances
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="best")
     axes[-1, 0].set_xlabel(xlabel)
