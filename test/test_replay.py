@@ -173,3 +173,21 @@ def _reported_cp_max(path):
     """``{stamp: PlannerStatus.cp_max}`` of the planning steps (status OK)."""
     return {round(_stamp(m), 6): float(m.cp_max) for _, m in _messages(path, ["/planner/status"])["/planner/status"]
             if m.status == 0}
+
+
+def test_replay_exits_non_zero_when_a_node_dies(ros_env, tmp_path):
+    """A tracker that refuses its configuration (an unknown key: exit status 2) fails the replay with its name."""
+    from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
+    from dra_mppi_ros.simulation.scenario import Scenario
+
+    t = 10.0 + np.arange(41) / 20.0
+    positions, velocities = linear_pedestrians(t, [1], [[8.0, 1.0]], [[-1.0, 0.0]])
+    bag = write_run_bag(str(tmp_path / "input.bag"), Scenario.from_dict({"name": "x", "pedestrians": {"count": 1}}),
+                        SyntheticRun(t, straight_robot(t, 1.0), np.array([1]), positions, velocities),
+                        topics=["/odom", "/pedestrians/detections"], write_detections=True)
+    (tmp_path / "tracker.yaml").write_text("gating_thresold: 3.0\n")
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "replay"), bag, "-o", str(tmp_path / "out.bag"),
+                             "--tracker-config", str(tmp_path / "tracker.yaml"), "--start-timeout", "60"],
+                            capture_output=True, text=True, timeout=150)
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "died: tracker-1: exit code 2" in result.stderr, result.stderr
