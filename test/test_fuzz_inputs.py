@@ -156,6 +156,18 @@ def test_a_stamp_after_2038_in_a_transformed_frame_does_not_kill_the_planner(fz,
     assert result.ok, result.describe()
 
 
+def test_planner_markers_of_a_prediction_with_huge_weights_can_be_sent(fz):
+    """Weights [1e300] are renormalised for planning, but the markers take alpha = 0.3 + 0.7 * weight from the
+    unrepaired prediction: float32 overflows and the MarkerArray cannot be serialised (OverflowError escapes
+    _control_step after cmd_vel and the status went out)."""
+    msg = _prediction(fz)
+    msg.predictions[0].weights = [1e300]
+    result = fz.check_one(_case(fz, ("odom", 100.0, _odometry()), ("predictions", 100.0, msg),
+                                ("control", 100.0, None), markers=True))
+    assert result.statuses == {"OK": 1}
+    assert result.ok, result.describe()
+
+
 # ----------------------------------------------------------------------------------------- the harness fails
 class _Wrapped:
     """A real planner whose results ``change`` alters."""
@@ -222,6 +234,20 @@ def test_an_exception_escaping_a_callback_is_a_crash(fz, monkeypatch):
     assert not result.ok and len(result.crashes) == 6
     assert result.crashes[0].signature.startswith("KeyError in tracker._labelled")
     assert "synthetic" in result.crashes[0].traceback
+
+
+def test_a_crash_on_an_input_no_subscriber_can_receive_is_marked(fz, monkeypatch):
+    from dra_mppi_ros.ros.planner_node import PlannerNode
+
+    def broken(self, msg):
+        raise KeyError("synthetic")
+
+    monkeypatch.setattr(PlannerNode, "_odometry", broken)
+    odometry = _odometry()
+    odometry.pose.covariance = [0.0] * 35  # float64[36]: cannot be serialised, handed over as built
+    result = fz.check_one(_case(fz, ("odom", 100.0, odometry), ("odom", 100.0, _odometry())))
+    assert result.raw_deliveries == 1 and [c.unserialisable for c in result.crashes] == [True, False]
+    assert result.crashes[0].signature.endswith("[unserialisable input]")
 
 
 def test_a_conversion_raising_other_than_message_error_is_reported(fz, monkeypatch):

@@ -647,13 +647,15 @@ def _memory_guard(headroom: int = MEMORY_HEADROOM) -> Iterator[None]:
 
 @dataclass
 class Failure:
-    """An exception that escaped ``callback`` at event ``event`` (or a conversion that raised the wrong kind)."""
+    """An exception that escaped ``callback`` at event ``event`` (or a conversion that raised the wrong kind).
+    ``unserialisable``: the event's input could not have come over the wire (it was handed over as built)."""
 
     callback: str
     event: int
     error: str
     traceback: str
     signature: str
+    unserialisable: bool = False
 
 
 @dataclass
@@ -701,7 +703,7 @@ class CheckResult:
 _PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _failure(callback: str, event: int, exc: BaseException) -> Failure:
+def _failure(callback: str, event: int, exc: BaseException, unserialisable: bool = False) -> Failure:
     frames = traceback.extract_tb(exc.__traceback__)
     inner = [f for f in frames if os.path.abspath(f.filename).startswith(_PACKAGE_DIR)
              and not f.filename.endswith("fuzzing.py")]
@@ -710,7 +712,8 @@ def _failure(callback: str, event: int, exc: BaseException) -> Failure:
                              where.name) if where is not None else "?"
     text = "%s: %s" % (type(exc).__name__, str(exc)[:300])
     return Failure(callback, event, text, "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)),
-                   "%s in %s at %s" % (type(exc).__name__, callback, place))
+                   "%s in %s at %s%s" % (type(exc).__name__, callback, place,
+                                         " [unserialisable input]" if unserialisable else ""), unserialisable)
 
 
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*(?:e[-+]?\d+)?|nan|inf)", re.IGNORECASE)
@@ -777,6 +780,7 @@ class _Harness:
         self.case, self.result = case, result
         self.log: List[Tuple[str, Any]] = []
         self.event, self.progress = -1, progress
+        self.unserialisable = False  # the current event's input could not be serialised
         connections = 1 if case.markers else 0
         self.planner = PlannerNode(PLANNER_NODE_SCHEMA.validate({}), config, planner=planner, connect=False,
                                    frames=_frames(case))
@@ -815,16 +819,17 @@ class _Harness:
     def call(self, name: str, callback: Callable[[Any], None], arg: Any) -> None:
         self.result.callbacks[name] += 1
         if self.progress is not None:
-            self.progress(self.event, name)
+            self.progress(self.event, name + (" [unserialisable input]" if self.unserialisable else ""))
         try:
             callback(arg)
         except Exception as exc:  # noqa: BLE001 - what escapes a callback is the finding
-            self.result.crashes.append(_failure(name, self.event, exc))
+            self.result.crashes.append(_failure(name, self.event, exc, self.unserialisable))
 
     def deliver(self, message: Any) -> Any:
         delivered, via_wire = wire(message)
         if not via_wire:
             self.result.raw_deliveries += 1
+            self.unserialisable = True
         return delivered
 
     def check_conversion(self, msg: PredictionArray) -> None:
@@ -835,7 +840,8 @@ class _Harness:
             except conversions.MessageError:
                 pass
             except Exception as exc:  # noqa: BLE001 - anything but MessageError breaks the contract
-                self.result.conversion_errors.append(_failure("prediction_array_to_mixture", self.event, exc))
+                self.result.conversion_errors.append(_failure("prediction_array_to_mixture", self.event, exc,
+                                                              self.unserialisable))
 
     def predictions(self, msg: PredictionArray) -> None:
         self.check_conversion(msg)
@@ -851,7 +857,7 @@ class _Harness:
 
     def run(self, clock: FuzzClock) -> None:
         for index, ev in enumerate(self.case.events):
-            self.event = index
+            self.event, self.unserialisable = index, False
             clock.t = ev.clock
             kind = ev.kind
             if kind == "odom":
@@ -1123,6 +1129,7 @@ class FuzzSummary:
     failing_examples: int = 0
     crashes: int = 0
     conversion_errors: int = 0
+    unserialisable_failures: int = 0  # crashes and conversion errors on inputs no subscriber can receive
     nonfinite_commands: int = 0
     zero_without_reason: int = 0
     nonfinite_status: int = 0
@@ -1162,6 +1169,7 @@ class FuzzSummary:
         self.large_cases += case.agents >= 100
         self.hostility[case.hostility] += 1
         for failure in result.crashes + result.conversion_errors:
+            self.unserialisable_failures += failure.unserialisable or "[unserialisable input]" in failure.callback
             self.signatures[failure.signature] += 1
             if failure.signature not in self.first:
                 self.first[failure.signature] = ("at event %d of %s" % (failure.event, repr(case)[:3000]),
@@ -1187,6 +1195,7 @@ class FuzzSummary:
                 self.forwarded, self.raw_deliveries, self.workers),
             "crashes (exceptions escaping callbacks): %d" % self.crashes,
             "prediction_array_to_mixture raising other than MessageError: %d" % self.conversion_errors,
+            "  of these, on inputs no subscriber can receive (unserialisable): %d" % self.unserialisable_failures,
             "non-finite commands: %d" % self.nonfinite_commands,
             "zero commands without a reason: %d" % self.zero_without_reason,
             "statuses with non-finite fields: %d" % self.nonfinite_status,
