@@ -95,6 +95,20 @@ def string(text: str) -> String:
     return String(data=text)
 
 
+#: Agent ids are uint64 on the wire and int64 in the core: larger ids cannot be represented.
+_MAX_ID = np.iinfo(np.int64).max
+#: Prediction steps beyond this are refused before any array is allocated (20 steps is the paper's).
+MAX_PREDICTION_STEPS = 10000
+
+
+def agent_id(value: int, what: str) -> int:
+    """A message's agent id as a core id (int64); ids above 2^63 - 1 raise :class:`MessageError`."""
+    value = int(value)
+    if not 0 <= value <= _MAX_ID:
+        raise MessageError("%s: id %d does not fit the core's int64 ids" % (what, value))
+    return value
+
+
 def _finite(values: np.ndarray, what: str) -> np.ndarray:
     if not np.all(np.isfinite(values)):
         raise MessageError("%s: non-finite value" % what)
@@ -175,7 +189,7 @@ def agent_to_state(msg: Agent) -> AgentState:
     if not (math.isfinite(radius) and radius >= 0.0):
         raise MessageError("%s: radius must be finite and >= 0, got %r" % (where, radius))
     return AgentState(
-        id=int(msg.id), position=position, velocity=velocity, radius=radius,
+        id=agent_id(msg.id, "dra_mppi_ros/Agent"), position=position, velocity=velocity, radius=radius,
         position_covariance=_covariance(msg.position_covariance, where + " position_covariance"),
         velocity_covariance=_covariance(msg.velocity_covariance, where + " velocity_covariance"),
         type=msg.type,
@@ -200,7 +214,7 @@ def pose_array_to_positions(msg: PoseArray) -> np.ndarray:
 
 def labelled_detections(msg: AgentArray) -> Tuple[np.ndarray, np.ndarray]:
     """Labelled detections (AgentArray, e.g. motion capture) -> ids [N] int, positions [N, 2]."""
-    ids = np.array([a.id for a in msg.agents], dtype=np.int64)
+    ids = np.array([agent_id(a.id, "dra_mppi_ros/AgentArray") for a in msg.agents], dtype=np.int64)
     positions = np.array([[a.pose.position.x, a.pose.position.y] for a in msg.agents], dtype=float).reshape(-1, 2)
     return ids, positions
 
@@ -237,25 +251,28 @@ def prediction_array_to_mixture(msg: PredictionArray, horizon: Optional[int] = N
     if not msg.predictions:
         return MixturePrediction.empty(horizon or 1, dt if dt is not None else 0.2, stamp, frame)
     steps, step_dt = int(msg.predictions[0].steps), float(msg.predictions[0].dt)
-    if steps < 1 or not (math.isfinite(step_dt) and step_dt > 0.0):
-        raise MessageError("agent %d steps/dt: (%d, %r) must be positive"
-                           % (msg.predictions[0].id, steps, step_dt))
-    modes = max(len(p.weights) for p in msg.predictions)
-    n = len(msg.predictions)
-    means = np.zeros((n, modes, steps, 2))
-    covs = np.tile(np.eye(2), (n, modes, steps, 1, 1))
-    weights = np.zeros((n, modes))
-    for o, p in enumerate(msg.predictions):
+    if not 1 <= steps <= MAX_PREDICTION_STEPS or not (math.isfinite(step_dt) and step_dt > 0.0):
+        raise MessageError("agent %d steps/dt: (%d, %r) must be positive (at most %d steps)"
+                           % (msg.predictions[0].id, steps, step_dt, MAX_PREDICTION_STEPS))
+    for p in msg.predictions:  # sizes first: nothing is allocated for a message that cannot be right
+        agent_id(p.id, "dra_mppi_ros/Prediction")
+        m = len(p.weights)
         if int(p.steps) != steps or not abs(float(p.dt) - step_dt) <= 1e-9:  # NaN dt differs too
             raise MessageError("agent %d steps/dt: (%d, %r) differ from the first prediction's (%d, %r)"
                                % (p.id, p.steps, p.dt, steps, step_dt))
-        m = len(p.weights)
         if m < 1:
             raise MessageError("agent %d weights: no mode weights" % p.id)
         for name, values, size in (("means", p.means, m * steps * 2), ("covariances", p.covariances, m * steps * 4)):
             if len(values) != size:
                 raise MessageError("agent %d %s: %d modes x %d steps need %d values, got %d"
                                    % (p.id, name, m, steps, size, len(values)))
+    modes = max(len(p.weights) for p in msg.predictions)
+    n = len(msg.predictions)
+    means = np.zeros((n, modes, steps, 2))
+    covs = np.tile(np.eye(2), (n, modes, steps, 1, 1))
+    weights = np.zeros((n, modes))
+    for o, p in enumerate(msg.predictions):
+        m = len(p.weights)
         weights[o, :m] = np.asarray(p.weights, dtype=float)
         means[o, :m] = np.asarray(p.means, dtype=float).reshape(m, steps, 2)
         covs[o, :m] = np.asarray(p.covariances, dtype=float).reshape(m, steps, 2, 2)

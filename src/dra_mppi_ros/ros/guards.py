@@ -62,6 +62,10 @@ def bridge_core_logging(level: int = logging.INFO) -> None:
     logger.propagate = False
 
 
+#: tf2's C++ core (tf2_py 0.7.6) aborts the process, not raises, on stamps from 2^31 s (2038) on.
+_MAX_STAMP = 2147483647.0
+
+
 class FrameError(ValueError):
     """A frame cannot be brought into the planning frame; the text says which and why."""
 
@@ -99,6 +103,10 @@ class FrameResolver:
             return Pose2D()
         if not frame_id:
             raise FrameError("frame_id is empty (planning frame %r)" % self.target_frame)
+        if "\x00" in frame_id:
+            raise FrameError("frame_id %r holds a NUL character" % frame_id)
+        if not (math.isfinite(stamp) and 0.0 <= stamp < _MAX_STAMP):  # tf2 would abort the process
+            raise FrameError("stamp %r s is outside ROS time's range" % (stamp,))
         try:
             time = rospy.Time.from_sec(max(float(stamp), 0.0))
             lookup = getattr(self.buffer, "lookup_transform_core", None) or self.buffer.lookup_transform

@@ -98,7 +98,7 @@ def prediction_markers(t: float, frame_id: str, prediction: MixturePrediction, e
             weight = float(prediction.weights[o, m])
             if not weight > 0.0:
                 continue
-            alpha = 0.3 + 0.7 * weight
+            alpha = 0.3 + 0.7 * min(weight, 1.0)  # weights of an unrepaired prediction can exceed 1
             colour = PREDICTION_COLOUR[:3] + (alpha,)
             out.append(line_strip(t, frame_id, "prediction_mean", mid, prediction.means[o, m], colour, 0.04))
             rings = _marker(t, frame_id, "prediction_3sigma", mid, Marker.LINE_LIST, colour, 0.02)

@@ -206,6 +206,9 @@ class PlannerNode:
     def _odometry(self, msg: Odometry) -> None:
         now = self._now()
         stamp = conversions.to_seconds(msg.header.stamp)
+        if self._odom.policy.rejection(stamp, now) is not None:  # a future stamp: refused before any tf lookup
+            self._offer(self._odom, None, stamp, now)
+            return
         try:
             state = conversions.odometry_to_state(msg)
             if self.params["pose_source"] == "tf":  # the pose from tf, the velocity from the odometry
@@ -220,6 +223,10 @@ class PlannerNode:
 
     def _predictions(self, msg: PredictionArray) -> None:
         now = self._now()
+        stamp = conversions.to_seconds(msg.header.stamp)
+        if self._prediction.policy.rejection(stamp, now) is not None:  # a future stamp: refused before tf
+            self._offer(self._prediction, None, stamp, now)
+            return
         try:
             prediction = conversions.prediction_array_to_mixture(msg, self.planner.horizon, self.planner.dt)
             pose = self.frames.pose(msg.header.frame_id, prediction.stamp)
@@ -383,7 +390,11 @@ class PlannerNode:
             with self._data_lock:
                 self._jump = None
         if self.params["publish_markers"] and self.marker_pub.get_num_connections() > 0:
-            self.marker_pub.publish(self._markers(stamp, result, prediction))
+            try:  # visualisation only: it must never disturb the control loop
+                self.marker_pub.publish(self._markers(stamp, result, prediction))
+            except Exception as exc:  # noqa: BLE001
+                rospy.logwarn_throttle(5.0, "%s: markers not sent: %s: %s" % (rospy.get_name(), type(exc).__name__,
+                                                                             exc))
 
     def _markers(self, t: float, result: PlanResult, prediction: Optional[MixturePrediction]) -> MarkerArray:
         frame = self.frame_id
