@@ -143,11 +143,29 @@ def test_a_recorder_that_cannot_open_its_bag_fails_the_run(ros_env, tmp_path):
     assert wall < 60.0, out
 
 
-def test_a_planner_that_cannot_start_fails_the_demo_naming_it(ros_env, tmp_path):
-    code, out, wall = _demo(ros_env, tmp_path, "--launch-arg", "estimator:=no_such_estimator")
-    assert code == 1, out
-    assert re.search(r"a node of the launch died: planner-\d+: exit code 2", out), out
-    assert wall < 60.0, out
+def test_a_node_that_dies_mid_run_fails_the_demo_naming_it(ros_env, tmp_path):
+    """The planner is killed while the robot drives: the required node ends the launch, the demo exits 1."""
+    out_dir = tmp_path / "demo"
+    demo = subprocess.Popen([sys.executable, str(REPO / "scripts" / "demo"), "--out", str(out_dir), "--scenario",
+                             "corridor_4_unimodal", "--timeout", "100"], env=ros_env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 90
+        killed = False
+        while not killed and time.monotonic() < deadline and demo.poll() is None:
+            if any("run started" in log.read_text(errors="replace") for log in out_dir.rglob("simulator*.log")):
+                found = subprocess.run(["pgrep", "-f", "__name:=planner "], capture_output=True, text=True)
+                pids = found.stdout.split()
+                for pid in pids:
+                    os.kill(int(pid), 9)
+                killed = bool(pids)
+            time.sleep(0.5)
+        out, _ = demo.communicate(timeout=120)
+    finally:
+        stop(demo)
+    assert killed, out
+    assert demo.returncode == 1, out
+    assert re.search(r"a node of the launch died: planner-\d+: exit code -9", out), out
 
 
 def test_parameters_left_on_the_master_are_not_reused(roscore, tmp_path):
