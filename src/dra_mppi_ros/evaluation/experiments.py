@@ -3,12 +3,13 @@
 1. Runs ``runs`` headless closed-loop episodes per scenario x planner through the runner
    (:func:`dra_mppi_ros.simulation.runner.run_task`, one bag per run), all configurations in one pool of
    ``jobs`` processes, interleaved by run index so that a partial set covers every configuration evenly.
-   It prints a time estimate first and shows a progress bar. Each outcome is appended to
-   ``OUT/<scenario>/outcomes.jsonl`` as its run finishes (:class:`~dra_mppi_ros.simulation.runner.OutcomeLog`);
-   Ctrl-C stops with ``interrupted: N of M runs finished, ...`` (exit status 130). ``--skip-existing``
-   resumes: every bag already there is scored first, a bag the scorer accepts is reused (its score is the one
-   reported), any other (truncated, unfinished, a time reset, ...) is renamed ``*.bag.rejected`` and its run
-   is run again.
+   It prints a time estimate first and shows a progress bar. ``--backend ray`` (``--address``, ``--shared-out``)
+   runs them, and the scoring of step 2, as Ray tasks (:mod:`dra_mppi_ros.experiments.backends`). Each outcome
+   is appended to ``OUT/<scenario>/outcomes.jsonl`` as its run finishes
+   (:class:`~dra_mppi_ros.simulation.runner.OutcomeLog`); Ctrl-C stops with ``interrupted: N of M runs
+   finished, ...`` (exit status 130). ``--skip-existing`` resumes: every bag already there is scored first, a
+   bag the scorer accepts is reused (its score is the one reported), any other (truncated, unfinished, a time
+   reset, ...) is renamed ``*.bag.rejected`` and its run is run again.
 2. Scores every bag (:mod:`.scoring`) and writes the report (``RESULTS.md``): the tables in the paper's
    layout, box plots and CSV tables (``docs/results/``), the paper's figures for comparison, checks of the
    expected shape, runner-vs-scorer agreement, and the commit, machine and date.
@@ -36,7 +37,7 @@ from dra_mppi_ros.evaluation.metrics import RunScore
 from dra_mppi_ros.evaluation.paper_reference import PAPER_TABLES, paper_cells
 from dra_mppi_ros.evaluation.plots import box_plots
 from dra_mppi_ros.evaluation.provenance import git_commit, machine_description
-from dra_mppi_ros.evaluation.scoring import score_bag, score_bags
+from dra_mppi_ros.evaluation.scoring import score_bag
 from dra_mppi_ros.evaluation.tables import (
     MODEL_TITLES,
     PAPER_COLUMNS,
@@ -47,6 +48,8 @@ from dra_mppi_ros.evaluation.tables import (
     runs_csv,
     summary_csv,
 )
+from dra_mppi_ros.experiments.backends import BackendError, add_backend_arguments, backend_from_args
+from dra_mppi_ros.experiments.scoring import score_bags_on
 from dra_mppi_ros.output_paths import OutputPathError, check_output_dir, check_output_file
 from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.runner import (
@@ -55,6 +58,7 @@ from dra_mppi_ros.simulation.runner import (
     OutcomeLog,
     read_outcome_log,
     run_tasks,
+    task_configs,
 )
 from dra_mppi_ros.simulation.scenario import Scenario
 
@@ -113,10 +117,11 @@ def bag_is_complete(path: str, scoring_config: Optional[Dict[str, Any]] = None) 
 
 
 def check_existing(paths: Sequence[str], scoring_config: Dict[str, Any], jobs: int = 1,
-                   progress: bool = False) -> Dict[str, RunScore]:
-    """The scorer's row for each of ``paths`` that is a file, by path (the resume check)."""
+                   progress: bool = False, backend=None) -> Dict[str, RunScore]:
+    """The scorer's row for each of ``paths`` that is a file, by path (the resume check), scored on ``backend``
+    (None: the local pool of ``jobs`` processes)."""
     existing = [p for p in paths if os.path.isfile(p)]
-    return dict(zip(existing, score_bags(existing, scoring_config, jobs=jobs, progress=progress)))
+    return dict(zip(existing, score_bags_on(backend, existing, scoring_config, jobs=jobs, progress=progress)))
 
 
 def bag_path(out: str, scenario: str, planner: str, index: int) -> str:
@@ -132,16 +137,16 @@ REJECTED_SUFFIX = ".rejected"
 def campaign_tasks(scenarios: Sequence[Tuple[str, Scenario]], planners: Sequence[str], runs: int, out: str,
                    seed: Optional[int], planner_config: str) -> List[Dict[str, Any]]:
     """Every run of the campaign as a :func:`dra_mppi_ros.simulation.runner.run_task` dict, ordered by run
-    index, then scenario, then planner."""
+    index, then scenario, then planner. Every configuration travels with the task as data."""
     tasks = []
+    configs = task_configs(planner_config)
     for index in range(runs):
         for _, scenario in scenarios:
             name = scenario.data["name"]
             base = scenario.data["seed"] if seed is None else seed
             for planner in planners:
-                tasks.append(dict(scenario=scenario.data, planner_config=os.path.abspath(planner_config),
-                                  planner=planner, estimator=None, seed=base + index, index=index,
-                                  bag_path=bag_path(out, name, planner, index)))
+                tasks.append(dict(scenario=scenario.data, planner=planner, estimator=None, seed=base + index,
+                                  index=index, bag_path=bag_path(out, name, planner, index), **configs))
     return tasks
 
 
@@ -389,6 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--skip-existing", action="store_true", help="do not rerun runs whose bag is complete")
     parser.add_argument("--score-only", action="store_true", help="do not run; score the existing bags")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_backend_arguments(parser)
     return parser
 
 
@@ -408,6 +414,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         config["scenarios"] = _split(args.scenarios) or config["scenarios"]
         config = EXPERIMENTS_SCHEMA.validate(config, source="run_paper_experiments")
         jobs = config["jobs"] or os.cpu_count() or 1
+        backend = backend_from_args(args, jobs)
+        if args.shared_out:  # the workers write the bags themselves: a path valid whatever their folder
+            config["out"] = os.path.abspath(config["out"])
         scenarios = [(p, Scenario.from_yaml(p)) for p in (resolve_config_file(s) for s in config["scenarios"])]
         names = [s.data["name"] for _, s in scenarios]
         if len(set(names)) != len(names):
@@ -430,7 +439,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("run_paper_experiments: error: %s" % exc, file=sys.stderr)
         return 2
     try:
-        return campaign(args, argv, config, scenarios, planner_config, scoring_config, jobs)
+        if backend is not None:
+            backend.start()  # a missing Ray or an unreachable cluster stops here, before any run
+            jobs = backend.slots()
+        return campaign(args, argv, config, scenarios, planner_config, scoring_config, jobs, backend)
+    except BackendError as exc:
+        print("run_paper_experiments: error: %s" % exc, file=sys.stderr)
+        return 2
     except Interrupted as exc:
         print("run_paper_experiments: %s (--skip-existing resumes)" % exc.message(os.path.join(
             config["out"], "*", OUTCOME_LOG)), file=sys.stderr)
@@ -439,18 +454,23 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("run_paper_experiments: interrupted (finished runs are in %s; --skip-existing resumes)"
               % os.path.join(config["out"], "*", OUTCOME_LOG), file=sys.stderr)
         return INTERRUPTED_STATUS
+    finally:
+        if backend is not None:
+            backend.close()
 
 
 def campaign(args: argparse.Namespace, argv: Sequence[str], config: Dict[str, Any],
              scenarios: Sequence[Tuple[str, Scenario]], planner_config: str, scoring_config: Dict[str, Any],
-             jobs: int) -> int:
-    """Steps 1 and 2 of the module docstring for validated settings; returns the exit status."""
+             jobs: int, backend=None) -> int:
+    """Steps 1 and 2 of the module docstring for validated settings, on ``backend`` (None: local processes);
+    returns the exit status."""
     resume = args.skip_existing and not args.score_only
     existing: Dict[str, RunScore] = {}
     if resume:  # every bag a resume would reuse is checked by the scorer first
         every = [t["bag_path"] for t in campaign_tasks(scenarios, config["planners"], config["runs"], config["out"],
                                                        config["seed"], planner_config)]
-        existing = check_existing(every, scoring_config, jobs=jobs, progress=not args.no_progress)
+        existing = check_existing(every, scoring_config, jobs=jobs, progress=not args.no_progress,
+                                  backend=backend)
         for path, score in existing.items():
             if score.failed:
                 print("run_paper_experiments: run again, the scorer rejects the bag there [%s]: %s (kept as %s)"
@@ -463,17 +483,20 @@ def campaign(args: argparse.Namespace, argv: Sequence[str], config: Dict[str, An
     if not args.score_only:
         estimate = len(tasks) * config["seconds_per_run"] / max(1, min(jobs, len(tasks) or 1))
         print("run_paper_experiments: %d runs (%d scenarios x %d planners x %d), %d already there; %d to run in %d "
-              "processes: about %s (at %.0f s per run and process; the progress bar refines it)"
+              "processes%s: about %s (at %.0f s per run and process; the progress bar refines it)"
               % (len(expected), len(scenarios), len(config["planners"]), config["runs"], skipped, len(tasks), jobs,
-                 format_duration(estimate), config["seconds_per_run"]), file=sys.stderr)
+                 " on %s" % backend.describe() if backend is not None else "", format_duration(estimate),
+                 config["seconds_per_run"]), file=sys.stderr)
         began = time.perf_counter()
-        outcomes = run_tasks(tasks, jobs, progress=not args.no_progress, log=outcome_log(config["out"]))
+        outcomes = run_tasks(tasks, jobs, progress=not args.no_progress, log=outcome_log(config["out"]),
+                             backend=backend)
         run_seconds = time.perf_counter() - began
     failed_runs = [o for o in outcomes if o["outcome"] == "failed"]
 
     began = time.perf_counter()
     fresh = [p for p in expected if p not in reused]  # the reused bags were scored by the resume check
-    scored = dict(zip(fresh, score_bags(fresh, scoring_config, jobs=jobs, progress=not args.no_progress)))
+    scored = dict(zip(fresh, score_bags_on(backend, fresh, scoring_config, jobs=jobs,
+                                           progress=not args.no_progress)))
     scores = [reused[p] if p in reused else scored[p] for p in expected]
     score_seconds = time.perf_counter() - began
     summaries = summarize(scores, config["planners"])

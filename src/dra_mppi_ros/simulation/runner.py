@@ -3,18 +3,23 @@
 Usage::
 
     run_experiments --scenario config/scenarios/corridor_8_unimodal.yaml --planner dra_mppi \\
-                    --runs 100 --seed 0 --out results/bags --jobs 2
+                    --runs 100 --seed 0 --out results/bags --jobs 2 [--backend ray --address HOST:6379]
 
 Run ``i`` (``first_run <= i < first_run + runs``) uses seed ``seed + i`` and writes
 ``OUT/<scenario>_<planner>_<i:03d>.bag``, named ``*.bag.active`` until the run ends (a bag under the final
-name is always complete). Runs go to a pool of ``jobs`` processes (``spawn``, one torch thread each); a tqdm
-bar shows progress. A run that raises is recorded as failed: its error and traceback are appended to
-``OUT/failures.log``, its partial bag is renamed ``*.bag.failed``, and the other runs go on. Each run's
-outcome (see :class:`~.closed_loop.EpisodeOutcome`) is appended to ``OUT/<scenario>_<planner>_outcomes.jsonl``
-as the run finishes, flushed and fsync'ed, so a killed campaign loses no finished run; at the end the file
-holds one line per run index, sorted. One summary line is printed at the end. Ctrl-C terminates the workers
-and prints ``interrupted: N of M runs finished, outcomes in ...``. Exit status: 0 when every run finished,
-1 when any failed, 2 for a bad command line, configuration or output folder, 130 when interrupted.
+name is always complete). Runs go to a backend (:mod:`dra_mppi_ros.experiments.backends`): by default a pool of
+``jobs`` processes (``spawn``, one torch thread each); with ``--backend ray`` one Ray task per run, each bag
+sent back to this process, which writes it under ``OUT`` the same way (``--shared-out``: the workers write it
+there themselves). A task carries the scenario and every configuration as data, so a worker needs only the
+installed package. A tqdm bar shows progress (done, running, failed, ETA). A run that raises, or whose worker
+dies, is tried once more; if that fails too, it is recorded as failed: its error and traceback are appended to
+``OUT/failures.log`` (each failed attempt is), its partial bag is renamed ``*.bag.failed``, and the other runs
+go on. Each run's outcome (see :class:`~.closed_loop.EpisodeOutcome`) is appended to
+``OUT/<scenario>_<planner>_outcomes.jsonl`` as the run finishes, flushed and fsync'ed, so a killed campaign
+loses no finished run; at the end the file holds one line per run index, sorted. One summary line is printed at
+the end. Ctrl-C stops the workers (Ray: cancels the outstanding tasks) and prints
+``interrupted: N of M runs finished, outcomes in ...``. Exit status: 0 when every run finished, 1 when any
+failed, 2 for a bad command line, configuration, output folder or backend, 130 when interrupted.
 """
 
 from __future__ import annotations
@@ -22,15 +27,24 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import multiprocessing
 import os
-import signal
+import shutil
 import sys
-import threading
+import tempfile
 import traceback
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
-from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.configuration import ConfigError, load_yaml
+from dra_mppi_ros.experiments.backends import (
+    RETRIES,
+    BackendError,
+    FileData,
+    LocalBackend,
+    add_backend_arguments,
+    backend_from_args,
+    drive,
+    init_worker,
+)
 from dra_mppi_ros.output_paths import OutputPathError, check_output_dir
 from dra_mppi_ros.recording.writer import ACTIVE_SUFFIX
 from dra_mppi_ros.simulation.closed_loop import EpisodeOutcome, planner_config_for, run_episode
@@ -38,7 +52,8 @@ from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.scenario import Scenario
 
 PLANNER_CHOICES = ("dra_mppi", "vanilla_mppi")
-_THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+#: A failed run's partial bag.
+FAILED_SUFFIX = ".failed"
 
 
 #: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it).
@@ -66,47 +81,129 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--planner-config", default=None, help="planner YAML (default config/planner.yaml)")
     parser.add_argument("--estimator", default=None, help="risk estimator of dra_mppi (default: planner config's)")
     parser.add_argument("--first-run", type=int, default=0, help="index of the first run (to extend a set)")
+    parser.add_argument("--no-compute-time", action="store_true",
+                        help="record 0 as the planner's compute time, the only wall-clock value in a bag: each bag "
+                             "is then a function of the scenario, the configurations and the seed alone, "
+                             "byte-identical whichever machine or backend ran it")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_backend_arguments(parser)
     return parser
 
 
-def _init_worker() -> None:
-    import torch
+#: One torch thread in this process (the runs are single-threaded by design).
+_init_worker = init_worker
 
-    torch.set_num_threads(1)
-    try:
-        torch.set_num_interop_threads(1)
-    except RuntimeError:  # already set in this process
-        pass
+
+def task_configs(planner_config: Optional[str] = None) -> Dict[str, Any]:
+    """The planner, simulator, tracker and predictor configurations of a task, as data read here (``None``: the
+    package's ``config/*.yaml``), so that a worker elsewhere needs no configuration file."""
+    return dict(planner_config=load_yaml(planner_config or config_path("planner.yaml")),
+                simulator_config=load_yaml(config_path("simulator.yaml")),
+                tracker_config=load_yaml(config_path("tracker.yaml")),
+                predictor_config=load_yaml(config_path("predictor.yaml")))
+
+
+def _keep_partial_bag(bag_path: str) -> str:
+    """A failed run's partial bag (the recorder's ``.active``, or a file the run left under the final name),
+    renamed ``*.bag.failed``; returns where the run's bag is now."""
+    for partial in (bag_path + ACTIVE_SUFFIX, bag_path):
+        if os.path.exists(partial):
+            os.replace(partial, bag_path + FAILED_SUFFIX)
+            return bag_path + FAILED_SUFFIX
+    return bag_path
+
+
+def failed_outcome(task: Dict[str, Any], error: str, trace: str) -> Dict[str, Any]:
+    """The outcome row of a run that failed with ``error`` (``"Type: message"``) and traceback ``trace``."""
+    failed = EpisodeOutcome(scenario=task["scenario"]["name"], planner=task["planner"], seed=task["seed"],
+                            index=task["index"], bag_path=task["bag_path"], outcome="failed", error=error,
+                            traceback=trace)
+    failed.bag_path = _keep_partial_bag(task["bag_path"])
+    return failed.as_dict()
 
 
 def run_task(task: Dict[str, Any]) -> Dict[str, Any]:
-    """Run one episode described by ``task``; never raises (a failure is returned as ``outcome: failed``)."""
+    """Run one episode described by ``task``; never raises (a failure is returned as ``outcome: failed``).
+
+    ``task``: ``scenario`` (the scenario's data), ``planner_config`` (a mapping or a path), ``planner``,
+    ``estimator``, ``seed``, ``index``, ``bag_path``; optional ``simulator_config``, ``tracker_config``,
+    ``predictor_config`` (mappings or paths; default the package's files) and ``record_compute_time``
+    (default True)."""
     try:
         outcome = run_episode(
             Scenario(task["scenario"]), task["planner_config"], task["seed"], task["bag_path"],
             planner=task["planner"], estimator=task["estimator"], index=task["index"],
+            simulator_config=task.get("simulator_config"), tracker_config=task.get("tracker_config"),
+            predictor_config=task.get("predictor_config"),
+            record_compute_time=task.get("record_compute_time", True),
         )
         return outcome.as_dict()
     except Exception as exc:  # noqa: BLE001 - every failure of one run is recorded, the others go on
-        failed = EpisodeOutcome(scenario=task["scenario"]["name"], planner=task["planner"], seed=task["seed"],
-                                index=task["index"], bag_path=task["bag_path"], outcome="failed",
-                                error="%s: %s" % (type(exc).__name__, exc), traceback=traceback.format_exc())
-        for partial in (task["bag_path"] + ACTIVE_SUFFIX, task["bag_path"]):  # the recorder's, or the run's own
-            if os.path.exists(partial):
-                os.replace(partial, task["bag_path"] + ".failed")
-                failed.bag_path = task["bag_path"] + ".failed"
-                break
-        return failed.as_dict()
+        return failed_outcome(task, "%s: %s" % (type(exc).__name__, exc), traceback.format_exc())
 
 
-def failure_entry(outcome: Dict[str, Any]) -> str:
-    """A failed run's block in ``failures.log``: a ``===`` line (time, scenario, planner, run, seed, error), then
-    its traceback."""
+def _store_bag(data: FileData, bag_path: str, final: str) -> None:
+    """Write a bag that came back from a worker as the recorder would: ``bag_path + .active``, renamed to
+    ``final`` once complete."""
+    active = bag_path + ACTIVE_SUFFIX
+    data.write(active)
+    os.replace(active, final)
+
+
+class RunWork:
+    """A run as a backend task (:mod:`dra_mppi_ros.experiments.backends`); the task is a :func:`run_task` dict.
+
+    On a worker without the driver's files (:meth:`run_remote`) the run records its bag to a temporary folder
+    and returns the bag's bytes with its outcome; :meth:`receive` writes the bag at the task's ``bag_path``
+    (``.bag.active``, then renamed; a failed run's partial bag as ``.bag.failed``) and returns the outcome with
+    that path, exactly what :func:`run_task` returns where the bag is written directly."""
+
+    def run(self, task: Dict[str, Any]) -> Dict[str, Any]:
+        return run_task(task)
+
+    def prepare(self, task: Dict[str, Any]) -> Dict[str, Any]:
+        return task
+
+    def run_remote(self, task: Dict[str, Any]) -> Dict[str, Any]:
+        directory = tempfile.mkdtemp(prefix="dra_mppi_run_")
+        try:
+            outcome = run_task(dict(task, bag_path=os.path.join(directory, os.path.basename(task["bag_path"]))))
+            produced = outcome.get("bag_path") or ""
+            bag = FileData.read(produced) if produced and os.path.isfile(produced) else None
+            return dict(outcome=outcome, bag=bag)
+        finally:
+            shutil.rmtree(directory, ignore_errors=True)
+
+    def receive(self, task: Dict[str, Any], result: Dict[str, Any]) -> Dict[str, Any]:
+        outcome = dict(result["outcome"])
+        bag: Optional[FileData] = result["bag"]
+        final = task["bag_path"]
+        outcome["bag_path"] = final
+        if outcome["outcome"] == "failed":
+            if bag is not None:
+                _store_bag(bag, final, final + FAILED_SUFFIX)
+                outcome["bag_path"] = final + FAILED_SUFFIX
+            return outcome
+        if bag is None:
+            raise RuntimeError("run %03d: the worker sent back no bag" % task["index"])
+        _store_bag(bag, final, final)
+        return outcome
+
+    def failed(self, task: Dict[str, Any], error: str, trace: Optional[str]) -> Dict[str, Any]:
+        return failed_outcome(task, error, trace or "")
+
+    def is_failure(self, outcome: Dict[str, Any]) -> bool:
+        return outcome["outcome"] == "failed"
+
+
+def failure_entry(outcome: Dict[str, Any], note: str = "") -> str:
+    """A failed run's block in ``failures.log``: a ``===`` line (time, scenario, planner, run, seed, error, and
+    ``note``, e.g. which attempt), then its traceback."""
     now = datetime.datetime.now().isoformat(timespec="seconds")
-    return "=== %s %s %s run %03d seed %d: %s\n%s\n" % (now, outcome["scenario"], outcome["planner"],
-                                                        outcome["index"], outcome["seed"], outcome["error"],
-                                                        outcome.get("traceback", ""))
+    return "=== %s %s %s run %03d seed %d: %s%s\n%s\n" % (now, outcome["scenario"], outcome["planner"],
+                                                          outcome["index"], outcome["seed"], outcome["error"],
+                                                          " (%s)" % note if note else "",
+                                                          outcome.get("traceback", ""))
 
 
 def _fsync_directory(directory: str) -> None:
@@ -190,14 +287,18 @@ class OutcomeLog:
         self.where = where
         self.paths: List[str] = []
 
-    def append(self, outcome: Dict[str, Any]) -> None:
+    def append(self, outcome: Dict[str, Any], note: str = "") -> None:
         path = self.path_of(outcome)
         if path not in self.paths:
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
             self.paths.append(path)
         append_durably(path, json.dumps(outcome, sort_keys=True) + "\n")
         if outcome["outcome"] == "failed":
-            append_durably(self.failures, failure_entry(outcome))
+            append_durably(self.failures, failure_entry(outcome, note))
+
+    def retried(self, outcome: Dict[str, Any], note: str) -> None:
+        """A failed attempt that is tried again: its traceback goes to ``failures`` (not to the outcome log)."""
+        append_durably(self.failures, failure_entry(outcome, note))
 
     def compact(self) -> None:
         for path in self.paths:
@@ -216,76 +317,60 @@ class Interrupted(Exception):
         return "%s, outcomes in %s" % (self, where)
 
 
-def _init_pool_worker() -> None:
-    # Ctrl-C in a terminal signals the whole process group: the driver alone handles it (by terminating the
-    # pool), so workers never print KeyboardInterrupt tracebacks.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _init_worker()
-
-
-def _start_pool(jobs: int):
-    """A ``spawn`` pool of ``jobs`` workers that ignore SIGINT from their first instruction: SIGINT is ignored
-    while they are started (an ignored signal stays ignored across exec, and Python then installs no
-    KeyboardInterrupt handler), and again in the initializer (for workers the pool starts later)."""
-    context = multiprocessing.get_context("spawn")
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        return context.Pool(jobs, initializer=_init_pool_worker)
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
-
-
 def run_tasks(tasks: List[Dict[str, Any]], jobs: int, progress: bool = True, desc: str = "runs",
-              log: Optional[OutcomeLog] = None) -> List[Dict[str, Any]]:
-    """Run ``tasks`` (:func:`run_task` dicts) in ``jobs`` spawned processes, one torch thread each, with a
-    progress bar; returns the outcome dicts in completion order. Each outcome is appended to ``log`` as it
-    arrives; the log is compacted at the end. Ctrl-C (KeyboardInterrupt) terminates the workers, compacts the
-    log and raises :class:`Interrupted`."""
+              log: Optional[OutcomeLog] = None, backend=None, retries: int = RETRIES) -> List[Dict[str, Any]]:
+    """Run ``tasks`` (:func:`run_task` dicts) on ``backend`` (default: a :class:`LocalBackend` of ``jobs``
+    processes, one torch thread each) with one progress bar (done, running, failed, ETA); returns the outcome
+    dicts in completion order. A failed attempt (the run raised, its worker died) is tried ``retries`` more
+    times, each failed attempt's traceback appended to ``log.failures``. Each final outcome is appended to
+    ``log`` as it arrives; the log is compacted at the end. Ctrl-C (KeyboardInterrupt) cancels the outstanding
+    tasks (stops the workers), compacts the log and raises :class:`Interrupted`. A backend passed in is left
+    open (its owner closes it)."""
     from tqdm import tqdm
 
     outcomes: List[Dict[str, Any]] = []
     if not tasks:
         return outcomes
-    jobs = max(1, min(jobs, len(tasks)))
+    owned = backend is None
+    if owned:
+        backend = LocalBackend(max(1, min(jobs, len(tasks))))
     bar = tqdm(total=len(tasks), desc=desc, unit="run", disable=not progress, file=sys.stderr)
-    pool = None
+    retried = [0]
+
+    def show() -> None:
+        counts = {k: sum(1 for o in outcomes if o["outcome"] == k) for k in ("success", "collision", "timeout",
+                                                                               "failed")}
+        bar.set_postfix(dict(running=backend.running(), **counts, retried=retried[0]), refresh=False)
+
+    def retry(index: int, outcome: Dict[str, Any], attempt: int) -> None:
+        retried[0] += 1
+        if log is not None:
+            log.retried(outcome, "attempt %d of %d, tried again" % (attempt, retries + 1))
+        stale = outcome.get("bag_path", "")
+        if stale.endswith(FAILED_SUFFIX) and os.path.isfile(stale):
+            os.remove(stale)  # the next attempt leaves its own bag (or partial bag)
+        show()
+
     try:
-        if jobs == 1:
-            _init_worker()
-            results = map(run_task, tasks)
-        else:
-            for var in _THREAD_VARIABLES:  # read by torch / BLAS at import in the spawned workers
-                os.environ[var] = "1"
-            pool = _start_pool(jobs)
-            results = pool.imap_unordered(run_task, tasks)
-        for result in results:
-            outcomes.append(result)
+        for _, outcome in drive(backend, RunWork(), tasks, retries, retry):
+            outcomes.append(outcome)
             if log is not None:
-                log.append(result)
+                log.append(outcome, "attempt %d of %d" % (retries + 1, retries + 1) if retries else "")
+            show()
             bar.update(1)
-            bar.set_postfix({k: sum(1 for o in outcomes if o["outcome"] == k)
-                             for k in ("success", "collision", "timeout", "failed")}, refresh=False)
-        if pool is not None:
-            pool.close()
-            pool.join()
     except KeyboardInterrupt:
-        if pool is not None:
-            pool.terminate()
-            pool.join()
+        backend.cancel()
         bar.close()
         if log is not None:
             log.compact()
         raise Interrupted(outcomes, len(tasks)) from None
     except BaseException:
-        if pool is not None:
-            pool.terminate()
-            pool.join()
+        backend.cancel()
         raise
     finally:
         bar.close()
+        if owned:
+            backend.close()
     if log is not None:
         log.compact()
     return outcomes
@@ -319,24 +404,32 @@ def run_experiments(args: argparse.Namespace) -> int:
     base_seed = scenario.data["seed"] if args.seed is None else args.seed
     if base_seed < 0:
         raise ConfigError("--seed: must be >= 0, got %d" % base_seed)
+    backend = backend_from_args(args, args.jobs)
     check_output_dir(args.out, "--out")
     os.makedirs(args.out, exist_ok=True)
     name = scenario.data["name"]
+    configs = task_configs(planner_config)
+    out = os.path.abspath(args.out) if args.shared_out else args.out  # the workers' working folders differ
     tasks = [
-        dict(scenario=scenario.data, planner_config=os.path.abspath(planner_config), planner=args.planner,
-             estimator=args.estimator, seed=base_seed + i, index=i,
-             bag_path=os.path.join(args.out, bag_name(name, args.planner, i)))
+        dict(scenario=scenario.data, planner=args.planner, estimator=args.estimator, seed=base_seed + i, index=i,
+             bag_path=os.path.join(out, bag_name(name, args.planner, i)),
+             record_compute_time=not args.no_compute_time, **configs)
         for i in range(args.first_run, args.first_run + args.runs)
     ]
     outcome_path = os.path.join(args.out, outcome_log_name(name, args.planner))
     failures_path = os.path.join(args.out, "failures.log")
     log = OutcomeLog(lambda outcome: outcome_path, failures_path, outcome_path)
     try:
+        if backend is not None:
+            backend.start()  # a missing Ray or an unreachable cluster stops here, before any run
         outcomes = run_tasks(tasks, args.jobs, progress=not args.quiet, desc="%s %s" % (name, args.planner),
-                             log=log)
+                             log=log, backend=backend)
     except Interrupted as exc:
         print("run_experiments: %s" % exc.message(log.where), file=sys.stderr)
         return INTERRUPTED_STATUS
+    finally:
+        if backend is not None:
+            backend.close()
     outcomes.sort(key=lambda o: o["index"])
     failures = [o for o in outcomes if o["outcome"] == "failed"]
     print(summary_line(name, args.planner, outcomes))
@@ -352,7 +445,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return run_experiments(args)
-    except (ConfigError, FileNotFoundError, OutputPathError) as exc:
+    except (BackendError, ConfigError, FileNotFoundError, OutputPathError) as exc:
         print("run_experiments: error: %s" % exc, file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # before the runs started

@@ -1,0 +1,12 @@
+"""Where the tasks of an experiment campaign run (one run, or one bag to score, per task).
+
+- :mod:`.backends`: the backend protocol (submit tasks, iterate completions, cancel), the local process pool
+  (the default) and Ray (``--backend ray``, imported only then), the one driver loop :func:`~.backends.drive`
+  with its retries, and the ``--backend`` / ``--address`` / ``--shared-out`` options;
+- :mod:`.scoring`: scoring bags on a backend (``score_bags --backend ray``).
+
+The runs themselves are :class:`dra_mppi_ros.simulation.runner.RunWork`; the campaign loop that logs their
+outcomes is :func:`dra_mppi_ros.simulation.runner.run_tasks`.
+"""
+
+from __future__ import annotations
