@@ -160,6 +160,11 @@ def test_structure_errors_are_the_conversions(ros_env):
     both(lambda m: setattr(m.predictions[0], "dt", -0.2))
     both(lambda m: setattr(m.predictions[4], "steps", 19))
     both(lambda m: setattr(m.predictions[3], "weights", []))
+    both(lambda m: setattr(m.predictions[0], "steps", 10001))
+    both(lambda m: setattr(m.predictions[2], "id", 2 ** 63))
+    from dra_mppi_ros.evaluation import predictions
+
+    assert predictions.MAX_PREDICTION_STEPS == conversions.MAX_PREDICTION_STEPS
 
 
 def test_a_malformed_message_in_a_bag_is_an_invalid_message_row(tmp_path):
@@ -181,3 +186,19 @@ def test_a_malformed_message_in_a_bag_is_an_invalid_message_row(tmp_path):
     assert score.error_kind == "invalid_message", score.error
     assert score.error.endswith("/pedestrians/predictions at t=%.3f s: agent 5 means: 2 modes x 20 steps need 80 "
                                 "values, got 78" % STAMP), score.error
+
+
+def test_scenario_yaml_is_read_as_every_project_yaml(tmp_path):
+    """/scenario goes through configuration.parse_yaml: a key given twice is an invalid_scenario row naming it."""
+    scenario = Scenario.from_dict({"name": "validity", "timeout": 20.0, "pedestrians": {"count": 1}})
+    text = scenario.to_yaml().replace("timeout: 20.0\n", "timeout: 20.0\ntimeout: 30.0\n", 1)
+    assert text.count("timeout:") == 2
+    t = T0 + np.arange(41) / 20.0
+    positions, velocities = linear_pedestrians(t, [9], [[10.0, 2.5]], [[0.0, 0.0]])
+    run = SyntheticRun(t, straight_robot(t, 2.0), np.array([9]), positions, velocities)
+    path = write_run_bag(str(tmp_path / "twice.bag"), scenario, run, scenario_text=text)
+    score = score_bag(path, SCORING_SCHEMA.defaults())
+    assert score.error_kind == "invalid_scenario", score.error
+    assert "/scenario" in score.error and "timeout" in score.error and "duplicate" in score.error.lower(), score.error
+    listed = write_run_bag(str(tmp_path / "list.bag"), scenario, run, scenario_text="- 1\n- 2\n")
+    assert "expected a YAML mapping" in score_bag(listed, SCORING_SCHEMA.defaults()).error

@@ -4,7 +4,8 @@ ROS conversion's structure rules, then judged by the project's one validity rule
 
 Structure (as :func:`dra_mppi_ros.ros.conversions.prediction_array_to_mixture`, which needs genpy and so
 cannot be called here): every agent shares ``steps`` and ``dt`` with the first one (within 1e-9 s; a NaN
-``dt`` differs), ``steps`` >= 1 and ``dt`` finite and > 0, at least one mode weight, ``means`` of N_m*T*2
+``dt`` differs), 1 <= ``steps`` <= 10000 and ``dt`` finite and > 0, ids that fit an int64, at least one mode
+weight, ``means`` of N_m*T*2
 and ``covariances`` of N_m*T*4 values; agents with fewer modes are padded with zero-weight modes (mean 0,
 identity covariance). A message breaking one of these cannot be put into arrays:
 :class:`PredictionStructureError`; the planner node rejects such a message as a whole.
@@ -34,6 +35,13 @@ from dra_mppi_ros.validity import UNSAFE, CheckedPrediction, check_prediction
 AgentRecord = Tuple[Any, ...]
 
 
+#: The ROS conversion's limits (``dra_mppi_ros.ros.conversions``, which cannot be imported without genpy;
+#: ``test_prediction_validity_paths`` checks they are the same): forecasts of more steps are refused before any
+#: array is allocated, and ids must fit the core's int64.
+MAX_PREDICTION_STEPS = 10000
+_MAX_ID = int(np.iinfo(np.int64).max)
+
+
 class PredictionStructureError(ValueError):
     """A prediction message whose arrays do not fit together; the text names the agent and the field."""
 
@@ -47,13 +55,16 @@ def mixture_from_record(stamp: float, agents: Sequence[AgentRecord], frame_id: s
         return MixturePrediction.empty(1, float("nan"), stamp, frame_id)
     first_id, _, first_dt, first_steps = agents[0][:4]
     steps, step_dt = int(first_steps), float(first_dt)
-    if steps < 1 or not (math.isfinite(step_dt) and step_dt > 0.0):
-        raise PredictionStructureError("agent %d steps/dt: (%d, %r) must be positive" % (first_id, steps, step_dt))
+    if not 1 <= steps <= MAX_PREDICTION_STEPS or not (math.isfinite(step_dt) and step_dt > 0.0):
+        raise PredictionStructureError("agent %d steps/dt: (%d, %r) must be positive (at most %d steps)"
+                                       % (first_id, steps, step_dt, MAX_PREDICTION_STEPS))
     n = len(agents)
-    sizes = np.array([(int(a[3]), a[2], np.size(a[4]), np.size(a[5]), np.size(a[6])) for a in agents], dtype=float)
+    sizes = np.array([(int(a[3]), a[2], np.size(a[4]), np.size(a[5]), np.size(a[6]), not 0 <= int(a[0]) <= _MAX_ID)
+                      for a in agents], dtype=float)
     agent_steps, dts, m = sizes[:, 0], sizes[:, 1], sizes[:, 2]
     bad = np.flatnonzero((agent_steps != steps) | ~(np.abs(dts - step_dt) <= 1e-9)  # NaN dt differs too
-                         | (m < 1) | (sizes[:, 3] != m * steps * 2) | (sizes[:, 4] != m * steps * 4))
+                         | (m < 1) | (sizes[:, 3] != m * steps * 2) | (sizes[:, 4] != m * steps * 4)
+                         | (sizes[:, 5] > 0))
     if bad.size:
         _raise_structure_error(agents[int(bad[0])], steps, step_dt)
     modes = int(m.max())
@@ -78,6 +89,8 @@ def mixture_from_record(stamp: float, agents: Sequence[AgentRecord], frame_id: s
 def _raise_structure_error(agent: AgentRecord, steps: int, step_dt: float) -> None:
     """The :class:`PredictionStructureError` of the first defect of ``agent`` (the conversion's wording)."""
     agent_id, _, dt, agent_steps, w, mu, cov = agent
+    if not 0 <= int(agent_id) <= _MAX_ID:
+        raise PredictionStructureError("dra_mppi_ros/Prediction: id %d does not fit the core's int64 ids" % agent_id)
     if int(agent_steps) != steps or not abs(float(dt) - step_dt) <= 1e-9:
         raise PredictionStructureError("agent %d steps/dt: (%d, %r) differ from the first prediction's (%d, %r)"
                                        % (agent_id, agent_steps, dt, steps, step_dt))
