@@ -150,3 +150,26 @@ def test_tracker_node_transforms_detections_into_the_tracking_frame(fake_ros):
     tracked = fake_ros.agent_array_to_snapshot(node.pub.messages[-1])
     assert tracked.frame_id == "odom"
     np.testing.assert_allclose(tracked.agents[0].position, [6.0, 2.0])
+
+
+def test_core_warnings_reach_rosout(ros_env, monkeypatch):
+    """The tracker core logs through Python logging; a node bridges the dra_mppi_ros loggers to rosout."""
+    import logging
+
+    import rospy
+
+    from dra_mppi_ros.ros.guards import bridge_core_logging
+
+    seen = []
+    monkeypatch.setattr(rospy, "logwarn", lambda text, *args: seen.append(text % args if args else text))
+    logger = logging.getLogger("dra_mppi_ros")
+    saved = (list(logger.handlers), logger.level, logger.propagate)
+    try:
+        bridge_core_logging()
+        bridge_core_logging()  # idempotent: one handler, one line per record
+        logging.getLogger("dra_mppi_ros.tracking.tracker").warning("dropped %d detection(s)", 3)
+    finally:
+        logger.handlers[:] = saved[0]
+        logger.setLevel(saved[1])
+        logger.propagate = saved[2]
+    assert len(seen) == 1 and seen[0].endswith("dropped 3 detection(s)"), seen
