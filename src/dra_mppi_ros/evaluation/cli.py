@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from typing import List, Optional, Sequence
@@ -24,6 +25,8 @@ from dra_mppi_ros.evaluation.plots import box_plots, robot_plot
 from dra_mppi_ros.evaluation.robot import RobotScore, robot_csv, robot_markdown
 from dra_mppi_ros.evaluation.scoring import Score, find_bags, score_bags
 from dra_mppi_ros.evaluation.tables import markdown_report, runs_csv, summary_csv, write_text
+from dra_mppi_ros.experiments.backends import BackendError, add_backend_arguments, backend_from_args
+from dra_mppi_ros.experiments.scoring import score_bags_on
 from dra_mppi_ros.output_paths import OutputPathError, check_output_dir, check_output_file
 
 
@@ -54,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--planner-order", default="dra_mppi,vanilla_mppi",
                         help="comma-separated order of planners in the tables (others follow, sorted)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_arguments(parser, shared_out=False)  # --backend ray: one Ray task per bag (its bytes sent along)
     return parser
 
 
@@ -101,6 +105,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         for option in ("--csv", "--robot-csv", "--summary-csv", "--markdown"):
             check_output_file(getattr(args, option[2:].replace("-", "_")), option)
         check_output_dir(args.plots, "--plots")
+        backend = backend_from_args(args, args.jobs if args.jobs > 0 else os.cpu_count() or 1)
     except (ConfigError, OutputPathError) as exc:
         print("score_bags: %s" % exc, file=sys.stderr)
         return 2
@@ -108,10 +113,22 @@ def main(argv: Optional[List[str]] = None) -> int:
     if not bags:
         print("score_bags: no bags found in %s" % ", ".join(args.paths), file=sys.stderr)
         return 1
-    began = time.perf_counter()
-    scores = score_bags(bags, config, jobs=args.jobs, progress=not args.no_progress,
-                        mode="robot" if args.robot else "auto")
-    elapsed = time.perf_counter() - began
+    mode = "robot" if args.robot else "auto"
+    try:
+        if backend is not None:
+            backend.start()
+        began = time.perf_counter()
+        if backend is None:
+            scores = score_bags(bags, config, jobs=args.jobs, progress=not args.no_progress, mode=mode)
+        else:
+            scores = score_bags_on(backend, bags, config, jobs=args.jobs, progress=not args.no_progress, mode=mode)
+        elapsed = time.perf_counter() - began
+    except BackendError as exc:
+        print("score_bags: %s" % exc, file=sys.stderr)
+        return 2
+    finally:
+        if backend is not None:
+            backend.close()
     for score in scores:
         if isinstance(score, RobotScore) and score.mode.startswith("no "):
             print("score_bags: %s: %s: scored as a robot bag (no ground truth)" % (score.file, score.mode),

@@ -94,10 +94,23 @@ def build_parser() -> argparse.ArgumentParser:
 _init_worker = init_worker
 
 
+def _planner_file(path: Optional[str]) -> str:
+    """``path`` as given when it exists, else ``config/<path>`` (default ``config/planner.yaml``)."""
+    if path is None:
+        return config_path("planner.yaml")
+    if os.path.isfile(path):
+        return path
+    try:
+        return config_path(path)
+    except FileNotFoundError:
+        return path  # load_yaml's error names it
+
+
 def task_configs(planner_config: Optional[str] = None) -> Dict[str, Any]:
     """The planner, simulator, tracker and predictor configurations of a task, as data read here (``None``: the
-    package's ``config/*.yaml``), so that a worker elsewhere needs no configuration file."""
-    return dict(planner_config=load_yaml(planner_config or config_path("planner.yaml")),
+    package's ``config/*.yaml``; a planner file not found as given is looked up in ``config/``), so that a
+    worker elsewhere needs no configuration file."""
+    return dict(planner_config=load_yaml(_planner_file(planner_config)),
                 simulator_config=load_yaml(config_path("simulator.yaml")),
                 tracker_config=load_yaml(config_path("tracker.yaml")),
                 predictor_config=load_yaml(config_path("predictor.yaml")))
