@@ -203,6 +203,19 @@ def test_a_campaign_on_two_nodes_gives_the_local_pools_bags_byte_for_byte(campai
     assert [r["index"] for r in rows(distributed / OUTCOMES)] == list(range(6))
 
 
+def test_with_shared_out_the_workers_write_the_bags_in_place(cluster, campaigns, short_scenario, tmp_path,
+                                                           monkeypatch):
+    local, _ = campaigns
+    monkeypatch.chdir(str(tmp_path))
+    code = runner.main(campaign_args(short_scenario, "bags", 2, SEED, "--backend", "ray", "--address", cluster.address,
+                                     "--shared-out"))  # a relative --out: the workers get absolute paths
+    assert code == 0
+    for i in range(2):
+        assert read_bytes(bag(tmp_path / "bags", i)) == read_bytes(bag(local, i))
+    logged = runner.read_outcome_log(str(tmp_path / "bags" / OUTCOMES))
+    assert [r["bag_path"] for r in logged] == [bag(tmp_path / "bags", i) for i in range(2)]
+
+
 def test_a_run_that_raises_once_is_tried_again_and_large_bags_travel_in_chunks(cluster, campaigns, short_scenario,
                                                                               tmp_path):
     import ray
