@@ -424,12 +424,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         planner_config = config["planner_config"] or config_path("planner.yaml")
         scoring_config = load_scoring_config()
         if not args.score_only:
+            from dra_mppi_ros.planning import planner_names
             from dra_mppi_ros.simulation.closed_loop import planner_config_for
-            from dra_mppi_ros.simulation.runner import PLANNER_CHOICES
 
             for planner in config["planners"]:
-                if planner not in PLANNER_CHOICES:
-                    raise ConfigError("planners: %r is not one of %s" % (planner, ", ".join(PLANNER_CHOICES)))
+                if planner not in planner_names():
+                    raise ConfigError("planners: %r is not one of %s" % (planner, ", ".join(planner_names())))
                 for _, scenario in scenarios:  # fail fast on a bad planner config, before any process starts
                     planner_config_for(scenario, planner_config, planner, None)
             check_output_dir(config["out"], "--out")

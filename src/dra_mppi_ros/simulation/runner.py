@@ -46,12 +46,12 @@ from dra_mppi_ros.experiments.backends import (
     init_worker,
 )
 from dra_mppi_ros.output_paths import OutputPathError, check_output_dir
+from dra_mppi_ros.planning import planner_names
 from dra_mppi_ros.recording.writer import ACTIVE_SUFFIX
 from dra_mppi_ros.simulation.closed_loop import EpisodeOutcome, planner_config_for, run_episode
 from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.scenario import Scenario
 
-PLANNER_CHOICES = ("dra_mppi", "vanilla_mppi")
 #: A failed run's partial bag.
 FAILED_SUFFIX = ".failed"
 
@@ -73,7 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="run_experiments", description="Headless closed-loop runs of a scenario, recorded as ROS 1 bags."
     )
     parser.add_argument("--scenario", required=True, help="scenario YAML (config/scenarios/*.yaml)")
-    parser.add_argument("--planner", required=True, choices=PLANNER_CHOICES, help="planner variant")
+    parser.add_argument("--planner", required=True, choices=planner_names(),
+                        help="a registered planner (dra_mppi_ros.planning.registry)")
     parser.add_argument("--runs", type=int, default=1, help="number of runs (default 1)")
     parser.add_argument("--seed", type=int, default=None, help="base seed; run i uses seed + i (default: scenario's)")
     parser.add_argument("--out", required=True, help="output folder for the bags and logs")
