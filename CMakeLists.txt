@@ -36,6 +36,7 @@ catkin_install_python(
   scripts/run_experiments
   scripts/run_paper_experiments
   scripts/demo
+  scripts/fuzz_inputs
   scripts/planner_node
   scripts/predictor_node
   scripts/replay

@@ -62,9 +62,15 @@ def wait_for_master(uri: str, timeout: float, process: Optional[subprocess.Popen
 
 
 def stop_group(process: Optional[subprocess.Popen], grace: float = 20.0) -> None:
-    """SIGINT to the process group of ``process`` (started with ``start_new_session``), SIGKILL after ``grace`` s."""
+    """SIGINT to the process group of ``process`` (started with ``start_new_session``), SIGKILL after ``grace`` s.
+
+    The grace covers the whole group, not only ``process``: ``rosbag record`` is a Python front end that exits
+    at once on SIGINT while its C++ recorder is still closing the bag (index written, ``.active`` renamed);
+    killing that child as a straggler then leaves a truncated ``.active`` file.
+    """
     if process is None:
         return
+    deadline = time.monotonic() + grace
     if process.poll() is None:
         try:
             os.killpg(process.pid, signal.SIGINT)
@@ -74,12 +80,24 @@ def stop_group(process: Optional[subprocess.Popen], grace: float = 20.0) -> None
             process.wait(timeout=grace)
         except subprocess.TimeoutExpired:
             pass
-    try:  # stragglers of the group (children that outlived their parent)
+    while time.monotonic() < deadline and _group_alive(process.pid):
+        time.sleep(0.05)
+    try:  # stragglers of the group (children that did not end within the grace)
         os.killpg(process.pid, signal.SIGKILL)
     except ProcessLookupError:
         pass
     if process.poll() is None:
         process.wait()
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # a member we may not signal still exists
+        return True
+    return True
 
 
 _REQUIRED_DEATH = re.compile(r"REQUIRED process \[(?P<name>[^\]]+)\] has died!\s*\n(?P<how>[^\n]*)")
