@@ -206,8 +206,9 @@ class PlannerNode:
     def _odometry(self, msg: Odometry) -> None:
         now = self._now()
         stamp = conversions.to_seconds(msg.header.stamp)
-        if self._odom.policy.rejection(stamp, now) is not None:  # a future stamp: refused before any tf lookup
-            self._offer(self._odom, None, stamp, now)
+        reason = self._odom.policy.rejection(stamp, now)
+        if reason is not None:  # a future stamp: refused before any tf lookup
+            self._refused(self._odom, reason, discard=False)
             return
         try:
             state = conversions.odometry_to_state(msg)
@@ -224,8 +225,9 @@ class PlannerNode:
     def _predictions(self, msg: PredictionArray) -> None:
         now = self._now()
         stamp = conversions.to_seconds(msg.header.stamp)
-        if self._prediction.policy.rejection(stamp, now) is not None:  # a future stamp: refused before tf
-            self._offer(self._prediction, None, stamp, now)
+        reason = self._prediction.policy.rejection(stamp, now)
+        if reason is not None:  # a future stamp: refused before any tf lookup, the held forecast ages
+            self._refused(self._prediction, reason, discard=False)
             return
         try:
             prediction = conversions.prediction_array_to_mixture(msg, self.planner.horizon, self.planner.dt)
