@@ -4,7 +4,9 @@ uint8 BRAKING=1                   # commanded zero velocity; see reason (e.g. "p
 uint8 ERROR=2                     # planning step raised; zero velocity commanded; see reason
 uint8 GOAL_REACHED=3              # at the end of the reference path; zero velocity commanded
 
-std_msgs/Header header            # stamp: time of the state the step planned from; frame_id: planning frame
+std_msgs/Header header            # stamp: time of the state the step planned from (a brake: the node's clock
+                                  # when it braked, so a brake -> plan transition may step back by the
+                                  # odometry's age, < stale_timeout); frame_id: planning frame
 string planner                    # planner variant, e.g. "dra_mppi" or "vanilla_mppi"
 string estimator                  # risk estimator, e.g. "exact", "monte_carlo"; empty for vanilla_mppi
 uint8 status                      # one of the constants above

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from dra_mppi_ros.evaluation import SCORING_SCHEMA, cli, find_bags, score_bag, score_bags, summarize
+from dra_mppi_ros.evaluation.errors import TimeResetError
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
 from dra_mppi_ros.evaluation.tables import markdown_report
 from dra_mppi_ros.recording import RunRecorder
@@ -162,3 +163,21 @@ def test_unwritable_output_path_from_the_script(tmp_path):
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip().splitlines() == [result.stderr.strip()] and "--csv" in result.stderr
     assert "Traceback" not in result.stderr and result.stdout == ""
+
+
+def test_planner_status_may_step_back_by_the_odometry_age_but_not_by_a_clock_reset():
+    """A brake's status is stamped with the node's clock, the next plan's with its (older) odometry: a small step
+    back on /planner/status is the message contract, a larger one (or any on /odom) is a reset."""
+    from dra_mppi_ros.evaluation.bag_reader import STATUS_STAMP_SLACK, _check_clock
+
+    brake_then_plan = np.array([1.054, 1.204, 1.2, 1.4, 1.6])  # recorded order of a real replay
+    _check_clock("x.bag", "/planner/status", brake_then_plan, None, STATUS_STAMP_SLACK)
+    with pytest.raises(TimeResetError, match="from 1.204 s to 1.200 s at message 3 of 5"):
+        _check_clock("x.bag", "/odom", brake_then_plan, None)
+    reset = np.array([10.0, 10.2, 10.4, 10.4 - STATUS_STAMP_SLACK - 0.05, 10.6])
+    with pytest.raises(TimeResetError, match="from 10.400 s to 9.350 s at message 4 of 5"):
+        _check_clock("x.bag", "/planner/status", reset, None, STATUS_STAMP_SLACK)
+    # the slack is measured from the latest stamp, so creeping back in small steps is still a reset
+    creeping = np.array([5.0, 4.6, 4.2, 3.8])
+    with pytest.raises(TimeResetError, match="from 5.000 s to 3.800 s at message 4 of 4"):
+        _check_clock("x.bag", "/planner/status", creeping, None, STATUS_STAMP_SLACK)

@@ -175,6 +175,14 @@ class _Selection:
     reason: str = ""
 
 
+#: How far (s) ``/planner/status`` stamps may step back without being a clock reset. A plan's status is stamped
+#: with the time of the odometry it planned from, a brake's with the node's clock when it braked (there is no
+#: state to plan from); at a brake -> plan transition the stamps step back by the odometry's age, which the
+#: planner bounds by its ``stale_timeout`` (0.5 s by default: older odometry is a brake, not a plan).
+STATUS_STAMP_SLACK = 1.0
+_SLACK = {"status": STATUS_STAMP_SLACK}
+
+
 #: Types a robot bag's optional roles must have (rosbags' names, without the ``/msg/`` part).
 _ROBOT_TYPES = {"pedestrians": "dra_mppi_ros/AgentArray", "reference_path": "nav_msgs/Path",
                 "goal": "geometry_msgs/PoseStamped", "plan": "nav_msgs/Path"}
@@ -303,7 +311,8 @@ def _read(path: str, choose: Callable[[Mapping[str, Any]], _Selection]) -> Tuple
                               % (type(exc).__name__, exc)) from None
     for role in selection.stamped:
         if role in messages and messages[role]:
-            _check_clock(path, topics[role], _stamps(role, messages[role]), recorded_order.get(role))
+            _check_clock(path, topics[role], _stamps(role, messages[role]), recorded_order.get(role),
+                         _SLACK.get(role, 0.0))
     return selection, messages
 
 
@@ -423,20 +432,24 @@ def _stamps(role: str, msgs: List[Any]) -> np.ndarray:
     return np.array([header_stamp(m.header) for m in msgs], dtype=float)
 
 
-def _check_clock(path: str, topic: str, stamps: np.ndarray, recorded_order: Optional[np.ndarray]) -> None:
+def _check_clock(path: str, topic: str, stamps: np.ndarray, recorded_order: Optional[np.ndarray],
+                 slack: float = 0.0) -> None:
     """UnstampedError when every stamp of ``topic`` is zero (two messages or more); TimeResetError when a stamp
-    is earlier than the one recorded before it."""
+    is earlier than the latest one recorded before it by more than ``slack`` (s)."""
     n = stamps.shape[0]
     if n > 1 and not np.any(stamps):
         raise UnstampedError(path, "%s: all %d header stamps are zero (its publisher does not stamp messages)"
                              % (topic, n))
     recorded = stamps if recorded_order is None else stamps[recorded_order]
-    back = np.flatnonzero(np.diff(recorded) < 0.0)
+    if n < 2:
+        return
+    latest = np.maximum.accumulate(recorded)
+    back = np.flatnonzero(recorded[1:] < latest[:-1] - slack)
     if back.size:
         i = int(back[0])
         raise TimeResetError(path, "%s: header stamps go back from %.3f s to %.3f s at message %d of %d in "
                                    "recording order (a clock reset mid-bag; the bag mixes two time lines)"
-                             % (topic, recorded[i], recorded[i + 1], i + 2, n))
+                             % (topic, latest[i], recorded[i + 1], i + 2, n))
 
 
 @contextlib.contextmanager
