@@ -2,8 +2,9 @@
 
 The only part of the package that imports rospy or generated message classes:
 
-- :mod:`.conversions`: genpy messages <-> core types (the same field content as
-  :class:`dra_mppi_ros.recording.writer.MessageFactory`, so ``rosbag record`` bags and headless bags agree);
+- :mod:`.conversions`: genpy messages <-> core types (messages built by the one codec,
+  :class:`dra_mppi_ros.codec.MessageCodec`, as the headless recorder's, so ``rosbag record`` bags and headless
+  bags agree);
 - :mod:`.markers`: rviz MarkerArrays (plan, samples, predictions, reference path, walls, agents);
 - :mod:`.params`: node parameters from rosparam, validated against the core schemas;
 - :mod:`.simulator_node`, :mod:`.tracker_node`, :mod:`.predictor_node`, :mod:`.planner_node`: the nodes;

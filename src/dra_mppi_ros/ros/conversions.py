@@ -1,55 +1,63 @@
-"""Generated (genpy) messages <-> core types, field for field as the rosbags ``MessageFactory`` writes them.
+"""Generated (genpy) messages <-> core types.
+
+Building messages is the one codec's (:class:`dra_mppi_ros.codec.MessageCodec`, here bound to genpy's classes:
+``odometry``, ``agent_array``, ``prediction_array``, ``planner_status``, ``path`` ... are its methods), so a
+message built here serialises to the same bytes as the rosbags message the headless runner records. This
+module adds the read side: messages -> core types, with the checks a message from the network needs.
 
 Needs genpy and the generated message classes (a sourced catkin workspace), not a running master.
-Times are float seconds on the core side and ``genpy.Time`` on the message side; the conversion goes
-through integer nanoseconds rounded like :func:`dra_mppi_ros.recording.writer.to_nanoseconds`, so a
-message built here serialises to the same bytes as the rosbags message the headless runner records.
+Times are float seconds on the core side and ``genpy.Time`` on the message side.
 
 Malformed incoming messages raise :class:`MessageError` (a ``ValueError``) naming the field.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
-from typing import Any, Mapping, Optional, Sequence, Tuple
+from typing import Any, Optional, Sequence, Tuple
 
 import genpy
 import numpy as np
-from geometry_msgs.msg import (
-    Point,
-    Pose,
-    PoseArray,
-    PoseStamped,
-    PoseWithCovariance,
-    Quaternion,
-    Transform,
-    TransformStamped,
-    Twist,
-    TwistWithCovariance,
-    Vector3,
-)
+from geometry_msgs.msg import PoseArray, Quaternion, Twist
 from nav_msgs.msg import Odometry, Path
-from std_msgs.msg import Header, String
-from tf2_msgs.msg import TFMessage
 
-from dra_mppi_ros.msg import Agent, AgentArray, PlannerStatus, Prediction, PredictionArray
-from dra_mppi_ros.recording.writer import planner_status_values, to_nanoseconds
+from dra_mppi_ros.codec import MessageCodec
+from dra_mppi_ros.msg import Agent, AgentArray, PredictionArray
 from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction
 
-_ZERO36 = (0.0,) * 36
-_ZERO4 = np.zeros(4)
+
+def _genpy_class(name: str) -> Any:
+    """``"geometry_msgs/Pose"`` -> the generated class ``geometry_msgs.msg.Pose``."""
+    package, _, message = name.partition("/")
+    return getattr(importlib.import_module(package + ".msg"), message)
+
+
+#: The codec with genpy's classes; the module-level builders below are its methods.
+CODEC = MessageCodec(_genpy_class, genpy.Time, lambda values: values.tolist())
 
 class MessageError(ValueError):
     """An incoming message cannot be converted; the text names the message type and the field."""
 
 
 # -- primitives ---------------------------------------------------------------------------------------
-def to_time(t: float) -> genpy.Time:
-    """Float seconds -> ``genpy.Time`` (via rounded nanoseconds, as the rosbags writer)."""
-    ns = to_nanoseconds(t)
-    if ns < 0:
-        raise ValueError("cannot stamp a negative time %r" % (t,))
-    return genpy.Time(ns // 1_000_000_000, ns % 1_000_000_000)
+to_time = CODEC.time  # float seconds -> genpy.Time (rounded nanoseconds; negative times raise ValueError)
+header = CODEC.header
+yaw_quaternion = CODEC.yaw_quaternion
+pose = CODEC.pose
+twist = CODEC.twist
+cmd_vel = CODEC.cmd_vel
+string = CODEC.string
+odometry = CODEC.odometry
+transform = CODEC.transform
+tf_message = CODEC.tf_message
+agent = CODEC.agent
+agent_array = CODEC.agent_array
+pose_array = CODEC.pose_array
+prediction_array = CODEC.prediction_array
+planner_status = CODEC.planner_status
+path = CODEC.path
+reference_path = CODEC.reference_path
 
 
 def to_seconds(stamp: genpy.Time) -> float:
@@ -57,30 +65,9 @@ def to_seconds(stamp: genpy.Time) -> float:
     return stamp.secs + 1e-9 * stamp.nsecs
 
 
-def header(t: float, frame_id: str, seq: int = 0) -> Header:
-    return Header(seq=seq, stamp=to_time(t), frame_id=frame_id)
-
-
-def yaw_quaternion(yaw: float) -> Quaternion:
-    return Quaternion(0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
-
-
 def quaternion_yaw(q: Quaternion) -> float:
     """Yaw (rad) of a quaternion (rotation about z; roll and pitch ignored)."""
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def pose(x: float, y: float, yaw: float = 0.0) -> Pose:
-    return Pose(position=Point(float(x), float(y), 0.0), orientation=yaw_quaternion(yaw))
-
-
-def twist(vx: float = 0.0, vy: float = 0.0, wz: float = 0.0) -> Twist:
-    return Twist(linear=Vector3(float(vx), float(vy), 0.0), angular=Vector3(0.0, 0.0, float(wz)))
-
-
-def cmd_vel(v: float, omega: float) -> Twist:
-    """The velocity set-point (v m/s forward, omega rad/s) as a ``geometry_msgs/Twist``."""
-    return twist(v, 0.0, omega)
 
 
 def twist_to_command(msg: Twist) -> Tuple[float, float]:
@@ -89,10 +76,6 @@ def twist_to_command(msg: Twist) -> Tuple[float, float]:
     if not (math.isfinite(v) and math.isfinite(w)):
         raise MessageError("geometry_msgs/Twist: non-finite command (linear.x=%r, angular.z=%r)" % (v, w))
     return v, w
-
-
-def string(text: str) -> String:
-    return String(data=text)
 
 
 #: Agent ids are uint64 on the wire and int64 in the core: larger ids cannot be represented.
@@ -116,17 +99,6 @@ def _finite(values: np.ndarray, what: str) -> np.ndarray:
 
 
 # -- robot ----------------------------------------------------------------------------------------------
-def odometry(t: float, state: Sequence[float], frame_id: str = "odom", child_frame_id: str = "base_link") -> Odometry:
-    """``state`` = [x, y, yaw, v, omega] -> Odometry; twist in the body frame (REP 103)."""
-    x, y, yaw, v, w = (float(s) for s in state[:5])
-    return Odometry(
-        header=header(t, frame_id),
-        child_frame_id=child_frame_id,
-        pose=PoseWithCovariance(pose=pose(x, y, yaw), covariance=_ZERO36),
-        twist=TwistWithCovariance(twist=twist(v, 0.0, w), covariance=_ZERO36),
-    )
-
-
 def odometry_to_state(msg: Odometry) -> np.ndarray:
     """Odometry -> robot state [5] ``[x, y, yaw, v, omega]`` (v: body-frame forward speed)."""
     p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
@@ -134,44 +106,7 @@ def odometry_to_state(msg: Odometry) -> np.ndarray:
     return _finite(state, "nav_msgs/Odometry")
 
 
-def transform(t: float, state: Sequence[float], frame_id: str = "odom",
-              child_frame_id: str = "base_link") -> TransformStamped:
-    """The ``frame_id`` -> ``child_frame_id`` transform of a robot state [>=3] (x, y, yaw)."""
-    x, y, yaw = (float(s) for s in state[:3])
-    return TransformStamped(
-        header=header(t, frame_id),
-        child_frame_id=child_frame_id,
-        transform=Transform(translation=Vector3(x, y, 0.0), rotation=yaw_quaternion(yaw)),
-    )
-
-
-def tf_message(
-    t: float, state: Sequence[float], frame_id: str = "odom", child_frame_id: str = "base_link"
-) -> TFMessage:
-    return TFMessage(transforms=[transform(t, state, frame_id, child_frame_id)])
-
-
 # -- pedestrians --------------------------------------------------------------------------------------
-def agent(state: AgentState) -> Agent:
-    vel = state.velocity
-    yaw = math.atan2(vel[1], vel[0]) if float(np.hypot(vel[0], vel[1])) > 1e-6 else 0.0
-    pcov = state.position_covariance if state.position_covariance is not None else _ZERO4
-    vcov = state.velocity_covariance if state.velocity_covariance is not None else _ZERO4
-    return Agent(
-        id=int(state.id),
-        type=state.type or "",
-        pose=pose(state.position[0], state.position[1], yaw),
-        twist=twist(vel[0], vel[1], 0.0),
-        radius=float(state.radius),
-        position_covariance=[float(v) for v in np.asarray(pcov, dtype=float).reshape(4)],
-        velocity_covariance=[float(v) for v in np.asarray(vcov, dtype=float).reshape(4)],
-    )
-
-
-def agent_array(snapshot: AgentSnapshot) -> AgentArray:
-    return AgentArray(header=header(snapshot.stamp, snapshot.frame_id), agents=[agent(a) for a in snapshot.agents])
-
-
 def _covariance(values: Sequence[float], what: str) -> Optional[np.ndarray]:
     cov = np.asarray(values, dtype=float)
     if cov.shape != (4,):
@@ -201,12 +136,6 @@ def agent_array_to_snapshot(msg: AgentArray) -> AgentSnapshot:
                          frame_id=msg.header.frame_id)
 
 
-def pose_array(t: float, positions: np.ndarray, frame_id: str = "odom") -> PoseArray:
-    """Unlabelled detections ``positions`` [N, 2] -> PoseArray (identity orientations)."""
-    points = np.asarray(positions, dtype=float).reshape(-1, 2)
-    return PoseArray(header=header(t, frame_id), poses=[pose(p[0], p[1]) for p in points])
-
-
 def pose_array_to_positions(msg: PoseArray) -> np.ndarray:
     """PoseArray -> positions [N, 2] (non-finite entries are kept: the tracker drops and counts them)."""
     return np.array([[p.position.x, p.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
@@ -220,22 +149,6 @@ def labelled_detections(msg: AgentArray) -> Tuple[np.ndarray, np.ndarray]:
 
 
 # -- predictions ------------------------------------------------------------------------------------
-def prediction_array(prediction: MixturePrediction) -> PredictionArray:
-    steps = prediction.horizon
-    items = []
-    for o in range(prediction.num_agents):
-        items.append(Prediction(
-            id=int(prediction.ids[o]),
-            radius=float(prediction.radii[o]),
-            dt=float(prediction.dt),
-            steps=int(steps),
-            weights=[float(w) for w in prediction.weights[o]],
-            means=[float(v) for v in prediction.means[o].reshape(-1)],
-            covariances=[float(v) for v in prediction.covariances[o].reshape(-1)],
-        ))
-    return PredictionArray(header=header(prediction.stamp, prediction.frame_id), predictions=items)
-
-
 def prediction_array_to_mixture(msg: PredictionArray, horizon: Optional[int] = None,
                                 dt: Optional[float] = None) -> MixturePrediction:
     """PredictionArray -> MixturePrediction (structure only), agents with fewer modes padded with zero weight.
@@ -283,34 +196,6 @@ def prediction_array_to_mixture(msg: PredictionArray, horizon: Optional[int] = N
 
 
 # -- planner ------------------------------------------------------------------------------------------
-def planner_status(t: float, fields: Mapping[str, Any], frame_id: str = "odom") -> PlannerStatus:
-    """``fields`` holds PlannerStatus fields by name (``status`` as a code or a name); missing ones neutral."""
-    cmd = fields.get("command", (0.0, 0.0))
-    return PlannerStatus(
-        header=header(t, frame_id),
-        **planner_status_values(fields),
-        command=twist(cmd[0], 0.0, cmd[1]),
-    )
-
-
-def path(t: float, states: np.ndarray, frame_id: str = "odom") -> Path:
-    """``states`` [N, >=3] (x, y, yaw columns) -> nav_msgs/Path (pose i has header seq i)."""
-    poses = [PoseStamped(header=header(t, frame_id, seq=i), pose=pose(*s[:3]))
-             for i, s in enumerate(np.asarray(states, dtype=float))]
-    return Path(header=header(t, frame_id), poses=poses)
-
-
-def reference_path(t: float, points: np.ndarray, frame_id: str = "odom") -> Path:
-    """A reference polyline ``points`` [N, 2] -> nav_msgs/Path, each pose heading along its segment."""
-    points = np.asarray(points, dtype=float).reshape(-1, 2)
-    if points.shape[0] == 0:
-        return Path(header=header(t, frame_id), poses=[])
-    deltas = np.diff(points, axis=0)
-    yaw = np.arctan2(deltas[:, 1], deltas[:, 0]) if len(deltas) else np.zeros(0)
-    yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
-    return path(t, np.column_stack([points, yaw]), frame_id)
-
-
 def path_to_points(msg: Path) -> np.ndarray:
     """nav_msgs/Path -> polyline [N, 2] (x, y of each pose)."""
     points = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)

@@ -32,10 +32,10 @@ from typing import Any, Dict, List, Mapping, Optional, Union
 
 import numpy as np
 
+from dra_mppi_ros.codec import STATUS_CODES
 from dra_mppi_ros.configuration import ConfigError, config_path, load_yaml
 from dra_mppi_ros.planning import make_planner, merge_config, validate_planner_config
 from dra_mppi_ros.recording import RunRecorder
-from dra_mppi_ros.recording.writer import STATUS_CODES
 from dra_mppi_ros.simulation.crowd import steps_per_period
 from dra_mppi_ros.simulation.perception import Perception
 from dra_mppi_ros.simulation.scenario import Scenario

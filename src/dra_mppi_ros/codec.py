@@ -1,0 +1,211 @@
+"""The message codec: core types -> the contract's messages, field for field, written once.
+
+Two message-class backends use it: the generated genpy classes on the live ROS path
+(:mod:`dra_mppi_ros.ros.conversions`) and the rosbags type store in the headless recorder
+(:class:`dra_mppi_ros.recording.writer.MessageFactory`). A backend supplies three things: the class of a
+message type by its ROS name (``"geometry_msgs/Pose"``), a time value from whole seconds and nanoseconds,
+and a ``float64[]`` array value; everything else (which fields, their order, units, the yaw of an agent's
+velocity, neutral values for missing status fields, rounding of stamps) is decided here, so a message
+built on the ROS path serialises to the same bytes as the one the headless runner records.
+
+Core only: no rospy, no genpy, no rosbags imports (the backends bring those).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Dict, Mapping, Sequence
+
+import numpy as np
+
+from dra_mppi_ros.types import AgentSnapshot, MixturePrediction
+
+#: PlannerStatus.status codes of the planner's status names (the constants of ``msg/PlannerStatus.msg``).
+STATUS_CODES = {"ok": 0, "braking": 1, "error": 2, "goal_reached": 3}
+
+
+def to_nanoseconds(t: float) -> int:
+    """Float seconds -> integer nanoseconds (rounded): the one conversion of every stamp and receive time."""
+    return int(round(float(t) * 1e9))
+
+
+def velocity_yaw(velocity: Sequence[float]) -> float:
+    """Heading (rad) of a velocity [2]; 0 when it is (nearly) zero. An agent's pose carries it."""
+    vx, vy = float(velocity[0]), float(velocity[1])
+    return math.atan2(vy, vx) if float(np.hypot(vx, vy)) > 1e-6 else 0.0
+
+
+def planner_status_values(fields: Mapping[str, Any]) -> Dict[str, Any]:
+    """PlannerStatus field values (all but ``header`` and ``command``) from ``fields`` by name; missing ones get
+    neutral values, ``status`` may be a code or a name."""
+    status = fields.get("status", 0)
+    if isinstance(status, str):
+        status = STATUS_CODES[status.lower()]
+    return dict(
+        planner=str(fields.get("planner", "")),
+        estimator=str(fields.get("estimator", "")),
+        status=int(status),
+        reason=str(fields.get("reason", "ok")),
+        compute_time=float(fields.get("compute_time", 0.0)),
+        temperature=float(fields.get("temperature", 0.0)),
+        eta=float(fields.get("eta", 0.0)),
+        min_cost=float(fields.get("min_cost", 0.0)),
+        cp_first=float(fields.get("cp_first", 0.0)),
+        cp_max=float(fields.get("cp_max", 0.0)),
+        steps_over_threshold=int(fields.get("steps_over_threshold", 0)),
+        samples_over_threshold=int(fields.get("samples_over_threshold", 0)),
+        num_samples=int(fields.get("num_samples", 0)),
+        num_agents=int(fields.get("num_agents", 0)),
+        dropped_agents=int(fields.get("dropped_agents", 0)),
+        prediction_age=float(fields.get("prediction_age", -1.0)),
+    )
+
+
+class MessageCodec:
+    """Builds the contract's messages from plain values and core types with a backend's message classes.
+
+    ``message_class(name)``: the class of ROS type ``name`` ("pkg/Type"), called with keyword fields;
+    ``time(sec, nanosec)``: a time value; ``array(values)``: a ``float64[]`` field value from a float64 array.
+    """
+
+    def __init__(self, message_class: Callable[[str], Any], time: Callable[[int, int], Any],
+                 array: Callable[[np.ndarray], Any]) -> None:
+        self._class = message_class
+        self._time = time
+        self._array = array
+
+    def _new(self, name: str, **fields: Any) -> Any:
+        return self._class(name)(**fields)
+
+    def _floats(self, values: Any, size: int = -1) -> Any:
+        return self._array(np.asarray(values, dtype=np.float64).reshape(size).copy())
+
+    # -- primitives -------------------------------------------------------------------------------
+    def time(self, t: float) -> Any:
+        """A stamp from float seconds, through rounded nanoseconds; negative times raise ValueError."""
+        ns = to_nanoseconds(t)
+        if ns < 0:
+            raise ValueError("cannot stamp a negative time %r" % (t,))
+        return self._time(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    def header(self, t: float, frame_id: str, seq: int = 0) -> Any:
+        return self._new("std_msgs/Header", seq=seq, stamp=self.time(t), frame_id=frame_id)
+
+    def vector3(self, x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Any:
+        return self._new("geometry_msgs/Vector3", x=float(x), y=float(y), z=float(z))
+
+    def yaw_quaternion(self, yaw: float) -> Any:
+        return self._new("geometry_msgs/Quaternion", x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+    def pose(self, x: float, y: float, yaw: float = 0.0) -> Any:
+        point = self._new("geometry_msgs/Point", x=float(x), y=float(y), z=0.0)
+        return self._new("geometry_msgs/Pose", position=point, orientation=self.yaw_quaternion(yaw))
+
+    def twist(self, vx: float = 0.0, vy: float = 0.0, wz: float = 0.0) -> Any:
+        return self._new("geometry_msgs/Twist", linear=self.vector3(vx, vy), angular=self.vector3(0.0, 0.0, wz))
+
+    def cmd_vel(self, v: float, omega: float) -> Any:
+        """The velocity set-point (v m/s forward, omega rad/s) as a ``geometry_msgs/Twist``."""
+        return self.twist(v, 0.0, omega)
+
+    def string(self, text: str) -> Any:
+        return self._new("std_msgs/String", data=text)
+
+    # -- robot ------------------------------------------------------------------------------------
+    def odometry(self, t: float, state: Sequence[float], frame_id: str = "odom",
+                 child_frame_id: str = "base_link") -> Any:
+        """``state`` = [x, y, yaw, v, omega] -> Odometry; twist in the body frame (REP 103), zero covariances."""
+        x, y, yaw, v, w = (float(s) for s in state[:5])
+        return self._new(
+            "nav_msgs/Odometry",
+            header=self.header(t, frame_id),
+            child_frame_id=child_frame_id,
+            pose=self._new("geometry_msgs/PoseWithCovariance", pose=self.pose(x, y, yaw),
+                           covariance=self._floats(np.zeros(36))),
+            twist=self._new("geometry_msgs/TwistWithCovariance", twist=self.twist(v, 0.0, w),
+                            covariance=self._floats(np.zeros(36))),
+        )
+
+    def transform(self, t: float, state: Sequence[float], frame_id: str = "odom",
+                  child_frame_id: str = "base_link") -> Any:
+        """The ``frame_id`` -> ``child_frame_id`` transform of a robot state [>=3] (x, y, yaw)."""
+        x, y, yaw = (float(s) for s in state[:3])
+        return self._new(
+            "geometry_msgs/TransformStamped",
+            header=self.header(t, frame_id),
+            child_frame_id=child_frame_id,
+            transform=self._new("geometry_msgs/Transform", translation=self.vector3(x, y, 0.0),
+                                rotation=self.yaw_quaternion(yaw)),
+        )
+
+    def tf_message(self, t: float, state: Sequence[float], frame_id: str = "odom",
+                   child_frame_id: str = "base_link") -> Any:
+        return self._new("tf2_msgs/TFMessage", transforms=[self.transform(t, state, frame_id, child_frame_id)])
+
+    # -- pedestrians ------------------------------------------------------------------------------
+    def agent(self, state: Any) -> Any:
+        """An :class:`~dra_mppi_ros.types.AgentState` -> ``dra_mppi_ros/Agent`` (unknown covariances: zeros)."""
+        vel = state.velocity
+        pcov = state.position_covariance if state.position_covariance is not None else np.zeros(4)
+        vcov = state.velocity_covariance if state.velocity_covariance is not None else np.zeros(4)
+        return self._new(
+            "dra_mppi_ros/Agent",
+            id=int(state.id),
+            type=state.type or "",
+            pose=self.pose(state.position[0], state.position[1], velocity_yaw(vel)),
+            twist=self.twist(vel[0], vel[1], 0.0),
+            radius=float(state.radius),
+            position_covariance=self._floats(pcov, 4),
+            velocity_covariance=self._floats(vcov, 4),
+        )
+
+    def agent_array(self, snapshot: AgentSnapshot) -> Any:
+        return self._new("dra_mppi_ros/AgentArray", header=self.header(snapshot.stamp, snapshot.frame_id),
+                         agents=[self.agent(a) for a in snapshot.agents])
+
+    def pose_array(self, t: float, positions: np.ndarray, frame_id: str = "odom") -> Any:
+        """Unlabelled detections ``positions`` [N, 2] -> PoseArray (identity orientations)."""
+        poses = [self.pose(p[0], p[1]) for p in np.asarray(positions, dtype=float).reshape(-1, 2)]
+        return self._new("geometry_msgs/PoseArray", header=self.header(t, frame_id), poses=poses)
+
+    # -- predictions ------------------------------------------------------------------------------
+    def prediction_array(self, prediction: MixturePrediction) -> Any:
+        steps = prediction.horizon
+        items = [
+            self._new(
+                "dra_mppi_ros/Prediction",
+                id=int(prediction.ids[o]),
+                radius=float(prediction.radii[o]),
+                dt=float(prediction.dt),
+                steps=int(steps),
+                weights=self._floats(prediction.weights[o]),
+                means=self._floats(prediction.means[o]),
+                covariances=self._floats(prediction.covariances[o]),
+            )
+            for o in range(prediction.num_agents)
+        ]
+        return self._new("dra_mppi_ros/PredictionArray", header=self.header(prediction.stamp, prediction.frame_id),
+                         predictions=items)
+
+    # -- planner ----------------------------------------------------------------------------------
+    def planner_status(self, t: float, fields: Mapping[str, Any], frame_id: str = "odom") -> Any:
+        """``fields`` holds PlannerStatus fields by name (``status`` as a code or a name); missing ones neutral."""
+        cmd = fields.get("command", (0.0, 0.0))
+        return self._new("dra_mppi_ros/PlannerStatus", header=self.header(t, frame_id),
+                         command=self.twist(cmd[0], 0.0, cmd[1]), **planner_status_values(fields))
+
+    def path(self, t: float, states: np.ndarray, frame_id: str = "odom") -> Any:
+        """``states`` [N, >=3] (x, y, yaw columns) -> nav_msgs/Path (pose i has header seq i)."""
+        poses = [self._new("geometry_msgs/PoseStamped", header=self.header(t, frame_id, seq=i), pose=self.pose(*s[:3]))
+                 for i, s in enumerate(np.asarray(states, dtype=float))]
+        return self._new("nav_msgs/Path", header=self.header(t, frame_id), poses=poses)
+
+    def reference_path(self, t: float, points: np.ndarray, frame_id: str = "odom") -> Any:
+        """A reference polyline ``points`` [N, 2] -> nav_msgs/Path, each pose heading along its segment."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if points.shape[0] == 0:
+            return self._new("nav_msgs/Path", header=self.header(t, frame_id), poses=[])
+        deltas = np.diff(points, axis=0)
+        yaw = np.arctan2(deltas[:, 1], deltas[:, 0]) if len(deltas) else np.zeros(0)
+        yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
+        return self.path(t, np.column_stack([points, yaw]), frame_id)
