@@ -18,6 +18,27 @@ from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction
 MESSAGES = ("Agent", "AgentArray", "Prediction", "PredictionArray", "PlannerStatus")
 
 
+def test_the_status_codes_are_the_message_constants():
+    """StatusCode (the one home of the status contract in Python) and PlannerStatus.msg's constants agree, and a
+    status given by label or code is encoded as that constant."""
+    from dra_mppi_ros.codec import planner_status_values
+    from dra_mppi_ros.types import StatusCode
+
+    constants = {}
+    with open(os.path.join(msg_directory(), "PlannerStatus.msg")) as stream:
+        for line in stream:
+            code = line.split("#", 1)[0].strip()
+            if code.startswith("uint8 ") and "=" in code:
+                name, value = code[len("uint8 "):].split("=")
+                constants[name.strip()] = int(value)
+    assert constants == {c.name: int(c) for c in StatusCode}
+    for c in StatusCode:
+        assert planner_status_values({"status": c.label})["status"] == int(c)
+        assert planner_status_values({"status": int(c)})["status"] == int(c)
+    with pytest.raises(ValueError, match="unknown planner status 'parked'"):
+        planner_status_values({"status": "parked"})
+
+
 def test_every_message_file_documents_its_fields():
     """Each field line of each .msg carries a comment (units and frames are documented)."""
     for name in MESSAGES:

@@ -18,10 +18,10 @@ from typing import Any, Callable, Dict, Mapping, Sequence
 
 import numpy as np
 
-from dra_mppi_ros.types import AgentSnapshot, MixturePrediction
+from dra_mppi_ros.types import AgentSnapshot, MixturePrediction, StatusCode
 
-#: PlannerStatus.status codes of the planner's status names (the constants of ``msg/PlannerStatus.msg``).
-STATUS_CODES = {"ok": 0, "braking": 1, "error": 2, "goal_reached": 3}
+#: PlannerStatus.status codes by the diagnostics' status labels (:class:`~dra_mppi_ros.types.StatusCode`).
+STATUS_CODES = {code.label: int(code) for code in StatusCode}
 
 
 def to_nanoseconds(t: float) -> int:
@@ -38,13 +38,10 @@ def velocity_yaw(velocity: Sequence[float]) -> float:
 def planner_status_values(fields: Mapping[str, Any]) -> Dict[str, Any]:
     """PlannerStatus field values (all but ``header`` and ``command``) from ``fields`` by name; missing ones get
     neutral values, ``status`` may be a code or a name."""
-    status = fields.get("status", 0)
-    if isinstance(status, str):
-        status = STATUS_CODES[status.lower()]
     return dict(
         planner=str(fields.get("planner", "")),
         estimator=str(fields.get("estimator", "")),
-        status=int(status),
+        status=int(StatusCode.of(fields.get("status", StatusCode.OK))),
         reason=str(fields.get("reason", "ok")),
         compute_time=float(fields.get("compute_time", 0.0)),
         temperature=float(fields.get("temperature", 0.0)),

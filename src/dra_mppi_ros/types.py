@@ -7,9 +7,36 @@ Positions are metres in the planning frame (``odom`` in simulation), velocities 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import IntEnum
 from typing import List, Optional, Sequence
 
 import numpy as np
+
+
+class StatusCode(IntEnum):
+    """What a planner step did: the ``status`` of ``PlannerStatus.msg`` (its constants carry these values) and,
+    lower case (:attr:`label`), the ``status`` of a step's diagnostics. The one home of the status contract."""
+
+    OK = 0            # planned normally
+    BRAKING = 1       # commanded zero velocity (stale or missing inputs, the braking sample won, a hold ...)
+    ERROR = 2         # the step raised; zero velocity commanded
+    GOAL_REACHED = 3  # at the end of the reference path; zero velocity commanded
+
+    @property
+    def label(self) -> str:
+        """``"ok"``, ``"braking"``, ``"error"``, ``"goal_reached"``."""
+        return self.name.lower()
+
+    @classmethod
+    def of(cls, value) -> StatusCode:
+        """A code from a code or a label/name (``2``, ``"error"``, ``"ERROR"``); ValueError otherwise."""
+        if isinstance(value, str):
+            try:
+                return cls[value.upper()]
+            except KeyError:
+                raise ValueError("unknown planner status %r (one of %s)"
+                                 % (value, ", ".join(c.label for c in cls))) from None
+        return cls(int(value))
 
 
 @dataclass

@@ -44,11 +44,11 @@ import numpy as np
 from dra_mppi_ros.evaluation.bag_reader import RobotRecording
 from dra_mppi_ros.evaluation.collision_probability import step_collision_probabilities
 from dra_mppi_ros.evaluation.errors import InvalidMessageError
+from dra_mppi_ros.types import StatusCode
 
 NAN = float("nan")
 
-#: PlannerStatus codes (msg/PlannerStatus.msg).
-STATUS_OK, STATUS_BRAKING, STATUS_ERROR = 0, 1, 2
+STATUS_OK, STATUS_BRAKING, STATUS_ERROR = StatusCode.OK, StatusCode.BRAKING, StatusCode.ERROR
 
 
 @dataclass

@@ -40,6 +40,7 @@ from dra_mppi_ros.configuration import Field, Schema
 from dra_mppi_ros.planning.reference import ReferencePath
 from dra_mppi_ros.ros import conversions
 from dra_mppi_ros.ros.guards import safe_timer
+from dra_mppi_ros.types import StatusCode
 
 GOALS_SCHEMA = Schema(
     {
@@ -52,9 +53,8 @@ GOALS_SCHEMA = Schema(
     doc="goals from move_base_simple/goal and the move_base action",
 )
 
-#: PlannerStatus codes (dra_mppi_ros/PlannerStatus.msg).
-OK, BRAKING, ERROR, GOAL_REACHED = 0, 1, 2, 3
-STATUS_NAMES = {OK: "OK", BRAKING: "BRAKING", ERROR: "ERROR", GOAL_REACHED: "GOAL_REACHED"}
+OK, BRAKING, ERROR, GOAL_REACHED = StatusCode.OK, StatusCode.BRAKING, StatusCode.ERROR, StatusCode.GOAL_REACHED
+STATUS_NAMES = {int(code): code.name for code in StatusCode}
 #: Below these a command counts as zero velocity (m/s, rad/s).
 STANDSTILL_V, STANDSTILL_OMEGA = 0.01, 0.01
 
