@@ -1,4 +1,6 @@
-"""Aggregate run scores per scenario (pedestrian model x count) x planner, as the paper's Tables I/II.
+"""Aggregate run scores per scenario (pedestrian model x count x scenario name) x planner, as the paper's
+Tables I/II (the paper's four scenarios have one name per model x count; scenarios of the same model and count
+but different names, e.g. a stress variant, are separate rows).
 
 Which runs each column averages (mean and sample std, ddof = 1):
 
@@ -7,7 +9,16 @@ Which runs each column averages (mean and sample std, ddof = 1):
   a 43 % success rate suggests it does the same.
 - **CP** (max a-posteriori CP per run), min clearance, time near pedestrians, mean jerk: all scored runs.
 - **SR**: successful runs / scored runs, in %. Collision and timeout rates likewise.
-- **Runtime**: pooled over every planner step of every scored run (mean and population std in ms).
+- **Runtime**: pooled over every planner step of every scored run (mean and population std in ms), and the
+  closed-loop latency percentiles p50 / p99 / max of ``PlannerStatus.compute_time`` over the same steps.
+- **SR interval**: the 95 % Wilson score interval of successes / scored runs (:mod:`.statistics`).
+- **Fisher p**: two-sided Fisher exact test of this planner's SR against the first planner of the same
+  scenario (in ``planner_order``; NaN for that planner itself).
+- **Task duration median**: of the runs that reached the goal, as the mean and std.
+- **Expected collisions**: the sum over all scored runs of the a-posteriori CP of every control step
+  (:mod:`.metrics`); beside it the observed colliding control steps and runs with a collision.
+- **Coverage**: per horizon step and level, pooled over every (message, agent) pair of every scored run
+  (:mod:`.calibration`).
 
 Error rows (bags that could not be scored) belong to no group; they are listed separately.
 """
@@ -20,25 +31,30 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from dra_mppi_ros.evaluation.calibration import COVERAGE_LEVELS, count_column, coverage_column
 from dra_mppi_ros.evaluation.metrics import RunScore
+from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS
+from dra_mppi_ros.evaluation.statistics import fisher_exact_p, percentiles, wilson_interval
 
 MODEL_ORDER = ("unimodal", "multimodal")
 
 
 @dataclass
 class Statistic:
-    """Mean and sample std of ``n`` values (NaN mean when n = 0, NaN std when n < 2)."""
+    """Mean, sample std and median of ``n`` values (NaN mean and median when n = 0, NaN std when n < 2)."""
 
     mean: float = float("nan")
     std: float = float("nan")
     n: int = 0
+    median: float = float("nan")
 
     @classmethod
     def of(cls, values: Sequence[float]) -> Statistic:
         v = np.asarray([x for x in values if not math.isnan(x)], dtype=float)
         if v.size == 0:
             return cls()
-        return cls(float(np.mean(v)), float(np.std(v, ddof=1)) if v.size > 1 else float("nan"), int(v.size))
+        return cls(float(np.mean(v)), float(np.std(v, ddof=1)) if v.size > 1 else float("nan"), int(v.size),
+                   float(np.median(v)))
 
 
 @dataclass
@@ -65,6 +81,16 @@ class GroupSummary:
     runtime_ms: Statistic = field(default_factory=Statistic)
     durations: List[float] = field(default_factory=list)  # per run that reached the goal, for box plots
     max_cps: List[float] = field(default_factory=list)  # per scored run with CP steps, for box plots
+    scenario: str = ""
+    success_interval: Tuple[float, float] = (float("nan"), float("nan"))  # 95 % Wilson, in %
+    fisher_p: float = float("nan")  # vs fisher_reference on the same scenario
+    fisher_reference: str = ""
+    latency_ms: Tuple[float, float, float] = (float("nan"), float("nan"), float("nan"))  # p50, p99, max
+    expected_collisions: float = float("nan")
+    colliding_steps: int = 0
+    cp_steps: int = 0
+    coverage: Dict[Tuple[float, int], float] = field(default_factory=dict)  # (level, step) -> fraction
+    coverage_pairs: Dict[int, int] = field(default_factory=dict)  # step -> pairs tested
 
     @property
     def success_rate(self) -> float:
@@ -95,8 +121,29 @@ def pooled_runtime(scores: Sequence[RunScore]) -> Statistic:
     return Statistic(pooled_mean, math.sqrt(max(second - pooled_mean ** 2, 0.0)), int(total))
 
 
-def group_key(score: RunScore) -> Tuple[str, int, str]:
-    return (score.model, score.pedestrians, score.planner)
+def group_key(score: RunScore) -> Tuple[str, int, str, str]:
+    return (score.model, score.pedestrians, score.scenario, score.planner)
+
+
+def pooled_latency(scores: Sequence[RunScore]) -> Tuple[float, float, float]:
+    """p50, p99 and max (ms) of every planner step's compute time of ``scores``."""
+    values = [v for s in scores for v in s.compute_times_ms]
+    p50, p99 = percentiles(values, (50.0, 99.0))
+    return p50, p99, (float(np.max(values)) if values else float("nan"))
+
+
+def pooled_coverage(scores: Sequence[RunScore]) -> Tuple[Dict[Tuple[float, int], float], Dict[int, int]]:
+    """Coverage per (level, step) pooled over the runs' tested pairs, and the pairs per step."""
+    coverage: Dict[Tuple[float, int], float] = {}
+    pairs: Dict[int, int] = {}
+    for k in COVERAGE_STEPS:
+        n = np.array([getattr(s, count_column(k)) for s in scores], dtype=float)
+        pairs[k] = int(np.sum(n))
+        for level in COVERAGE_LEVELS:
+            fraction = np.array([getattr(s, coverage_column(level, k)) for s in scores], dtype=float)
+            ok = (n > 0) & np.isfinite(fraction)
+            coverage[(level, k)] = float(np.sum(n[ok] * fraction[ok]) / np.sum(n[ok])) if np.any(ok) else float("nan")
+    return coverage, pairs
 
 
 def summarize(scores: Sequence[RunScore], planner_order: Optional[Sequence[str]] = None) -> List[GroupSummary]:
@@ -108,18 +155,21 @@ def summarize(scores: Sequence[RunScore], planner_order: Optional[Sequence[str]]
             groups.setdefault(group_key(score), []).append(score)
     order = list(planner_order or [])
 
-    def sort_key(key: Tuple[str, int, str]):
-        model, count, planner = key
+    def sort_key(key: Tuple[str, int, str, str]):
+        model, count, scenario, planner = key
         model_rank = MODEL_ORDER.index(model) if model in MODEL_ORDER else len(MODEL_ORDER)
         planner_rank = order.index(planner) if planner in order else len(order)
-        return (model_rank, model, count, planner_rank, planner)
+        return (model_rank, model, count, scenario, planner_rank, planner)
 
     summaries = []
     for key in sorted(groups, key=sort_key):
         runs = groups[key]
         arrived = [s for s in runs if s.reached_goal]
+        low, high = wilson_interval(sum(s.success for s in runs), len(runs))
+        coverage, pairs = pooled_coverage(runs)
+        expected = [s.expected_collisions for s in runs if not math.isnan(s.expected_collisions)]
         summary = GroupSummary(
-            model=key[0], pedestrians=key[1], planner=key[2],
+            model=key[0], pedestrians=key[1], planner=key[3], scenario=key[2],
             scenarios=sorted({s.scenario for s in runs}),
             runs=len(runs),
             successes=sum(s.success for s in runs),
@@ -137,6 +187,27 @@ def summarize(scores: Sequence[RunScore], planner_order: Optional[Sequence[str]]
             runtime_ms=pooled_runtime(runs),
             durations=[s.task_duration for s in arrived],
             max_cps=[s.max_cp for s in runs if not math.isnan(s.max_cp)],
+            success_interval=(100.0 * low, 100.0 * high),
+            latency_ms=pooled_latency(runs),
+            expected_collisions=float(np.sum(expected)) if expected else float("nan"),
+            colliding_steps=sum(s.colliding_steps for s in runs),
+            cp_steps=sum(s.cp_steps for s in runs),
+            coverage=coverage,
+            coverage_pairs=pairs,
         )
         summaries.append(summary)
+    _fisher_tests(summaries)
     return summaries
+
+
+def _fisher_tests(summaries: Sequence[GroupSummary]) -> None:
+    """Set ``fisher_p`` of every planner but the first of its scenario against that first one."""
+    first: Dict[Tuple[str, int, str], GroupSummary] = {}
+    for s in summaries:
+        key = (s.model, s.pedestrians, s.scenario)
+        if key not in first:
+            first[key] = s
+            continue
+        reference = first[key]
+        s.fisher_reference = reference.planner
+        s.fisher_p = fisher_exact_p(s.successes, s.runs, reference.successes, reference.runs)

@@ -28,21 +28,32 @@ Definitions (all times are header stamps, relative to the run's start):
   usable ones: a step with an agent :func:`~dra_mppi_ros.validity.check_prediction` calls unsafe (negative
   radius, covariance not PSD, negative weights: the planner brakes on it) is counted in ``unsafe_prediction_steps``
   instead. ``dropped_predictions``: agents the rule drops (non-finite values), summed over all messages.
-- **compute time**: mean and std (population) of ``PlannerStatus.compute_time`` over all its messages, ms.
+- **compute time**: mean and std (population) of ``PlannerStatus.compute_time`` over all its messages, ms; and
+  its percentiles p50 / p99 and max (the closed-loop latency; numpy's linear interpolation). A headless run
+  recorded without wall-clock values writes 0 (``record_compute_time=False``).
+- **expected collisions**: the sum over the CP's control steps of the a-posteriori ``CP_j``
+  (:mod:`.collision_probability`): the number of control steps at which the forecasts expected the robot's
+  actual next position to overlap a pedestrian. Beside it, **colliding steps**: at the same steps and times
+  (``s_j + dt``) the number where the robot and a ground-truth pedestrian actually overlapped. Calibrated
+  forecasts make the two agree on average over many runs (the tables pool them per scenario x planner).
+- **coverage**: the fraction of ground-truth positions inside the forecasts' 50 / 90 / 95 % regions at horizon
+  steps 1, 5, 10, 20, and the number of pairs tested per step (:mod:`.calibration`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
-from typing import Any, Dict, Optional
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 
 from dra_mppi_ros.evaluation.bag_reader import RunRecording
+from dra_mppi_ros.evaluation.calibration import COVERAGE_LEVELS, count_column, coverage_column, coverage_counts
 from dra_mppi_ros.evaluation.collision_probability import step_collision_probabilities
 from dra_mppi_ros.evaluation.errors import InvalidMessageError
+from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS
 
 NAN = float("nan")
 
@@ -80,19 +91,43 @@ class RunScore:
     mean_jerk: float = NAN
     compute_time_mean_ms: float = NAN
     compute_time_std_ms: float = NAN
+    compute_time_p50_ms: float = NAN
+    compute_time_p99_ms: float = NAN
+    compute_time_max_ms: float = NAN
+    expected_collisions: float = NAN
+    colliding_steps: int = 0
+    coverage_n_s1: int = 0
+    coverage_n_s5: int = 0
+    coverage_n_s10: int = 0
+    coverage_n_s20: int = 0
+    coverage_50_s1: float = NAN
+    coverage_90_s1: float = NAN
+    coverage_95_s1: float = NAN
+    coverage_50_s5: float = NAN
+    coverage_90_s5: float = NAN
+    coverage_95_s5: float = NAN
+    coverage_50_s10: float = NAN
+    coverage_90_s10: float = NAN
+    coverage_95_s10: float = NAN
+    coverage_50_s20: float = NAN
+    coverage_90_s20: float = NAN
+    coverage_95_s20: float = NAN
     planner_steps: int = 0
     dropped_predictions: int = 0
     unsafe_prediction_steps: int = 0
     recorded_duration: float = NAN
     error_kind: str = ""
     error: str = ""
+    #: Every ``PlannerStatus.compute_time`` of the run (ms), for pooled percentiles; not a CSV column.
+    compute_times_ms: List[float] = field(default_factory=list, repr=False)
 
     @property
     def failed(self) -> bool:
         return self.outcome == "error"
 
     def to_dict(self) -> Dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The fields of :data:`FIELDS` (not the per-step compute times)."""
+        return {name: getattr(self, name) for name in FIELDS}
 
     def to_json_dict(self) -> Dict[str, Any]:
         """As :meth:`to_dict` with NaN as None (valid JSON)."""
@@ -103,7 +138,9 @@ class RunScore:
         return cls(file=path, outcome="error", error_kind=kind, error=message)
 
 
-FIELDS = tuple(f.name for f in dataclasses.fields(RunScore))
+FIELDS = tuple(f.name for f in dataclasses.fields(RunScore) if f.name != "compute_times_ms")
+assert all(count_column(k) in FIELDS and all(coverage_column(a, k) in FIELDS for a in COVERAGE_LEVELS)
+           for k in COVERAGE_STEPS), "RunScore must have a coverage field per calibration step and level"
 
 
 def score_recording(recording: RunRecording, config: Dict[str, Any]) -> RunScore:
@@ -159,6 +196,11 @@ def score_recording(recording: RunRecording, config: Dict[str, Any]) -> RunScore
     score.planner_steps = int(compute.shape[0])
     score.compute_time_mean_ms = float(np.mean(compute)) * 1e3
     score.compute_time_std_ms = float(np.std(compute)) * 1e3
+    if compute.size:
+        score.compute_times_ms = [float(v) for v in compute * 1e3]
+        p50, p99 = np.percentile(compute, [50.0, 99.0]) * 1e3
+        score.compute_time_p50_ms, score.compute_time_p99_ms = float(p50), float(p99)
+        score.compute_time_max_ms = float(np.max(compute)) * 1e3
     return score
 
 
@@ -215,6 +257,25 @@ def _cp_metrics(score: RunScore, recording: RunRecording, start: float, end: flo
     worst = int(np.argmax(cp))
     score.max_cp = float(cp[worst])
     score.max_cp_time = float(steps[worst].stamp - start)
+    score.expected_collisions = float(np.sum(cp))
+    score.colliding_steps = _colliding_steps(recording, when, robot_radius, default_radius)
+    coverage = coverage_counts(steps, recording.crowd.stamps, recording.crowd.positions)
+    for name, value in coverage.items():
+        setattr(score, name, int(value) if name.startswith("coverage_n_") else value)
+
+
+def _colliding_steps(recording: RunRecording, when: np.ndarray, robot_radius: float, default_radius: float) -> int:
+    """How many of the times ``when`` [J] the robot and a ground-truth pedestrian overlap (both interpolated)."""
+    from dra_mppi_ros.evaluation.calibration import interpolate_crowd
+
+    crowd = recording.crowd
+    if crowd.ids.shape[0] == 0:
+        return 0
+    pedestrians = interpolate_crowd(crowd.stamps, crowd.positions, when)  # [J, P, 2]
+    centre = np.linalg.norm(pedestrians - recording.odom.position_at(when)[:, None, :], axis=-1)
+    radii = np.where(crowd.radii > 0, crowd.radii, default_radius)
+    overlap = np.where(np.isfinite(centre), centre < robot_radius + radii[None, :], False)
+    return int(np.count_nonzero(np.any(overlap, axis=1)))
 
 
 def _mean_jerk(t: np.ndarray, xy: np.ndarray) -> float:

@@ -41,6 +41,10 @@ AgentRecord = Tuple[Any, ...]
 MAX_PREDICTION_STEPS = 10000
 _MAX_ID = int(np.iinfo(np.int64).max)
 
+#: Horizon steps (1-based: step k is the position at ``stamp + k dt``) whose forecasts a
+#: :class:`PredictionStep` keeps for the calibration metrics (:mod:`.calibration`).
+COVERAGE_STEPS = (1, 5, 10, 20)
+
 
 class PredictionStructureError(ValueError):
     """A prediction message whose arrays do not fit together; the text names the agent and the field."""
@@ -125,6 +129,10 @@ class PredictionStep:
     dropped_ids: Tuple[int, ...] = ()
     unsafe: str = ""
     unsafe_ids: Tuple[int, ...] = field(default=())
+    horizon_steps: Tuple[int, ...] = ()
+    horizon_means: np.ndarray = field(default_factory=lambda: np.zeros((0, 1, 0, 2)))
+    horizon_covariances: np.ndarray = field(default_factory=lambda: np.zeros((0, 1, 0, 2, 2)))
+    origins: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def usable(self) -> bool:
@@ -136,11 +144,18 @@ def step_from_checked(checked: CheckedPrediction, had_agents: bool) -> Predictio
     """The :class:`PredictionStep` of a checked prediction (step 0 of every kept agent)."""
     p = checked.prediction
     unsafe_ids = tuple(sorted({int(q.agent_id) for q in checked.unsafe}))
+    horizon = int(p.means.shape[2])
+    kept = tuple(k for k in COVERAGE_STEPS if k <= horizon)
+    index = [k - 1 for k in kept]
+    mixture_mean = np.einsum("om,omtd->otd", p.weights, p.means[:, :, :2])  # [N_o, <=2, 2]
+    origins = 2.0 * mixture_mean[:, 0] - mixture_mean[:, 1] if horizon >= 2 else mixture_mean[:, 0]
     return PredictionStep(
         float(p.stamp), float(p.dt) if had_agents else float("nan"), p.ids.copy(),
         p.means[:, :, 0].copy(), p.covariances[:, :, 0].copy(), p.weights.copy(), p.radii.copy(),
         dropped=checked.num_dropped, dropped_ids=tuple(sorted({int(q.agent_id) for q in checked.dropped})),
         unsafe=checked.summary(UNSAFE) if unsafe_ids else "", unsafe_ids=unsafe_ids,
+        horizon_steps=kept, horizon_means=p.means[:, :, index].copy(),
+        horizon_covariances=p.covariances[:, :, index].copy(), origins=np.array(origins, dtype=float),
     )
 
 

@@ -1,4 +1,7 @@
-"""Markdown and CSV output: the paper's Tables I/II layout, a detail table, per-run rows and error rows."""
+"""Markdown and CSV output: the paper's Tables I/II layout, a detail table, the statistics table (SR with its
+95 % Wilson interval, Fisher's exact p between planners, durations as mean (std) and median, expected vs
+observed collisions, closed-loop latency percentiles), the forecast-calibration table (coverage of the 50 / 90 /
+95 % regions at horizon steps 1, 5, 10, 20), per-run rows and error rows."""
 
 from __future__ import annotations
 
@@ -8,7 +11,9 @@ import math
 from typing import List, Optional, Sequence
 
 from dra_mppi_ros.evaluation.aggregate import GroupSummary, Statistic
+from dra_mppi_ros.evaluation.calibration import COVERAGE_LEVELS
 from dra_mppi_ros.evaluation.metrics import FIELDS, RunScore
+from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS
 
 #: How planners are named in tables and plots (others appear under their config name).
 METHOD_LABELS = {"dra_mppi": "DRA-MPPI", "vanilla_mppi": "Vanilla MPPI"}
@@ -18,6 +23,19 @@ MODEL_TITLES = {
     "unimodal": "Table I: uni-modal pedestrian predictions (Gaussian noise)",
     "multimodal": "Table II: multi-modal pedestrian predictions (mixture of Gaussians)",
 }
+
+STATISTICS_NOTE = (
+    "SR with its 95 % Wilson score interval; Fisher p: two-sided Fisher exact test of the SR against the planner "
+    "named (the first of the scenario); durations of the runs that reached the goal. Colliding steps: control "
+    "steps at which the robot's actual next position overlapped a pedestrian; expected: the sum of the "
+    "a-posteriori CP of every control step (well-calibrated forecasts make the two agree). Runtime: "
+    "PlannerStatus.compute_time over every planner step (closed-loop latency).")
+
+CALIBRATION_NOTE = (
+    "Empirical coverage (%) of the forecasts' 50 / 90 / 95 % highest-density regions at horizon steps 1, 5, 10, "
+    "20 (the fraction of matched ground-truth positions inside; a mixture's region is its highest-density region, "
+    "tested by Monte Carlo), pooled over every forecast agent of every run; [pairs] tested. Below the level: "
+    "overconfident forecasts.")
 
 PAPER_COLUMNS = ("# Pedestrians", "Method", "Task Duration [s]", "Velocity [m/s]", "CP", "SR (%)", "Runtime [ms]")
 
@@ -84,6 +102,61 @@ def detail_header(personal_space: float) -> List[str]:
             "Mean jerk [m/s^3]"]
 
 
+STATISTICS_COLUMNS = (
+    "Scenario", "Method", "Runs", "SR (%) [95 % CI]", "Fisher p (vs)", "Task Duration [s] mean (std)",
+    "Task Duration [s] median", "Collisions: runs / colliding steps", "Expected colliding steps (sum CP)",
+    "Runtime p50 / p99 / max [ms]",
+)
+
+
+def _p_value(s: GroupSummary) -> str:
+    if math.isnan(s.fisher_p):
+        return "-"
+    text = "%.2g" % s.fisher_p if s.fisher_p >= 1e-4 else "%.1e" % s.fisher_p
+    return "%s (%s)" % (text, method_label(s.fisher_reference))
+
+
+def _number(value: float, digits: int) -> str:
+    return "-" if math.isnan(value) else "%.*f" % (digits, value)
+
+
+def statistics_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
+    """Rows of :data:`STATISTICS_COLUMNS`."""
+    rows = []
+    for s in summaries:
+        low, high = s.success_interval
+        interval = "-" if math.isnan(low) else "%s [%.1f, %.1f]" % (_percent(s.success_rate), low, high)
+        rows.append([
+            s.scenario or "%s %d" % (s.model, s.pedestrians), method_label(s.planner), str(s.runs), interval,
+            _p_value(s), mean_std(s.task_duration, 2), _number(s.task_duration.median, 2),
+            "%d / %d" % (s.collisions, s.colliding_steps),
+            "-" if math.isnan(s.expected_collisions) else "%.2f" % s.expected_collisions,
+            " / ".join(_number(v, 1) for v in s.latency_ms),
+        ])
+    return rows
+
+
+def calibration_header() -> List[str]:
+    levels = "/".join("%d" % round(100 * a) for a in COVERAGE_LEVELS)
+    return ["Scenario", "Method"] + ["Step %d: %s %% [pairs]" % (k, levels) for k in COVERAGE_STEPS]
+
+
+def calibration_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
+    """Coverage (%) of the 50 / 90 / 95 % forecast regions per horizon step, with the pairs tested."""
+    rows = []
+    for s in summaries:
+        cells = []
+        for k in COVERAGE_STEPS:
+            values = [s.coverage.get((a, k), float("nan")) for a in COVERAGE_LEVELS]
+            if all(math.isnan(v) for v in values):
+                cells.append("-")
+            else:
+                cells.append("%s [%d]" % (" / ".join(_number(100 * v, 1) for v in values),
+                                          s.coverage_pairs.get(k, 0)))
+        rows.append([s.scenario or "%s %d" % (s.model, s.pedestrians), method_label(s.planner)] + cells)
+    return rows
+
+
 def _cause(score: RunScore) -> str:
     """The error message without the leading ``"<file>: "`` (the table names the file already)."""
     prefix = score.file + ": "
@@ -110,6 +183,10 @@ def markdown_report(
     if summaries:
         parts.append("%s Details\n\n%s" % (hashes, markdown_table(detail_header(personal_space),
                                                                   detail_rows(summaries, personal_space))))
+        parts.append("%s Statistics\n\n%s\n\n%s" % (hashes, STATISTICS_NOTE,
+                                                    markdown_table(STATISTICS_COLUMNS, statistics_rows(summaries))))
+        parts.append("%s Forecast calibration\n\n%s\n\n%s" % (hashes, CALIBRATION_NOTE, markdown_table(
+            calibration_header(), calibration_rows(summaries))))
     if errors:
         parts.append("%s Bags that could not be scored (%d)\n\n%s" % (
             hashes, len(errors), markdown_table(("File", "Kind", "Problem"),
@@ -143,7 +220,11 @@ SUMMARY_COLUMNS = (
     "Reached goal", "Collisions (%)", "Timeouts (%)", "Incomplete",
     "Min clearance [m] mean", "Min clearance [m] std", "Time near [s] mean", "Time near [s] std",
     "Path length [m] mean", "Path length [m] std", "Mean jerk [m/s^3] mean", "Mean jerk [m/s^3] std",
-)
+    "Scenario", "SR low (%)", "SR high (%)", "Fisher p", "Fisher reference", "Task Duration [s] median",
+    "Runtime p50 [ms]", "Runtime p99 [ms]", "Runtime max [ms]", "Expected colliding steps", "Colliding steps",
+    "CP steps",
+) + tuple("Coverage %d%% step %d" % (round(100 * a), k) for k in COVERAGE_STEPS for a in COVERAGE_LEVELS) \
+  + tuple("Coverage pairs step %d" % k for k in COVERAGE_STEPS)
 
 
 def summary_csv(summaries: Sequence[GroupSummary]) -> str:
@@ -159,6 +240,11 @@ def summary_csv(summaries: Sequence[GroupSummary]) -> str:
                    s.timeout_rate, s.incomplete]
         for stat in (s.min_clearance, s.time_near_pedestrians, s.path_length, s.mean_jerk):
             values += [stat.mean, stat.std]
+        values += [s.scenario, s.success_interval[0], s.success_interval[1], s.fisher_p, s.fisher_reference,
+                   s.task_duration.median] + list(s.latency_ms) + [s.expected_collisions, s.colliding_steps,
+                                                                   s.cp_steps]
+        values += [s.coverage.get((a, k), float("nan")) for k in COVERAGE_STEPS for a in COVERAGE_LEVELS]
+        values += [s.coverage_pairs.get(k, 0) for k in COVERAGE_STEPS]
         writer.writerow([_csv_value(v) for v in values])
     return out.getvalue()
 
