@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from dra_mppi_ros.evaluation import SCORING_SCHEMA, score_bag
-from dra_mppi_ros.evaluation import records as rec
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
 from dra_mppi_ros.recording import project_typestore
+from dra_mppi_ros.recording import records as rec
 from dra_mppi_ros.recording.writer import MessageFactory
 from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction

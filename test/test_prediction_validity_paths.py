@@ -17,8 +17,8 @@ import pytest
 
 from dra_mppi_ros.evaluation import SCORING_SCHEMA, read_run, score_bag
 from dra_mppi_ros.evaluation.predictions import PredictionStructureError, mixture_from_record, prediction_step
-from dra_mppi_ros.evaluation.records import prediction_array_raw
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
+from dra_mppi_ros.recording.records import prediction_array_raw
 from dra_mppi_ros.recording.writer import MessageFactory
 from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.types import MixturePrediction

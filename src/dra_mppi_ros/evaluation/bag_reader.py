@@ -51,7 +51,7 @@ from dra_mppi_ros.evaluation.predictions import (
     check_record,
     step_from_checked,
 )
-from dra_mppi_ros.evaluation.records import MESSAGE_RECORDS, RAW_DECODERS, header_stamp
+from dra_mppi_ros.recording.records import MESSAGE_RECORDS, RAW_DECODERS, header_stamp
 from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.types import MixturePrediction
 

@@ -1,4 +1,5 @@
-"""The few fields the scorer needs from the high-rate messages, as plain tuples ("records").
+"""The read side of the bag format: the few fields the scorer needs from the high-rate messages, as plain
+tuples ("records"); the write side is :mod:`.writer` (both over :mod:`dra_mppi_ros.codec`'s messages).
 
 Two ways to a record, with identical results:
 
