@@ -1,0 +1,123 @@
+"""Forecast calibration in the scorer: HDR coverage tests (Gaussian exact, mixtures by Monte Carlo), matching
+forecast agents to ground truth, per-run coverage and expected collisions from a recorded bag."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dra_mppi_ros.evaluation.calibration import associate, coverage_counts, hdr_levels, interpolate_crowd
+from dra_mppi_ros.evaluation.predictions import step_from_checked
+from dra_mppi_ros.types import MixturePrediction
+from dra_mppi_ros.validity import check_prediction
+
+
+def test_gaussian_hdr_covers_its_level():
+    rng = np.random.default_rng(1)
+    q = 4000
+    chol = np.array([[0.3, 0.0], [0.2, 0.1]])
+    cov = chol @ chol.T
+    x = rng.standard_normal((q, 2)) @ chol.T + 1.0
+    u = hdr_levels(x, np.ones((q, 1, 2)), np.broadcast_to(cov, (q, 1, 2, 2)), np.ones((q, 1)))
+    for level in (0.5, 0.9, 0.95):
+        assert np.mean(u <= level) == pytest.approx(level, abs=0.02)
+    # a forecast half as wide (std) is overconfident: its 95 % region holds only 1 - exp(-chi2_95 / 8) ~ 53 %
+    narrow = hdr_levels(x, np.ones((q, 1, 2)), np.broadcast_to(cov / 4, (q, 1, 2, 2)), np.ones((q, 1)))
+    assert np.mean(narrow <= 0.95) == pytest.approx(1 - math.exp(-(-2 * math.log(0.05)) / 8), abs=0.03)
+
+
+def test_mixture_hdr_by_monte_carlo():
+    rng = np.random.default_rng(2)
+    q = 3000
+    means = np.array([[0.0, 0.0], [2.0, 0.5]])
+    stds = np.array([0.2, 0.4])
+    weights = np.array([0.3, 0.7])
+    mode = rng.random(q) < weights[1]
+    x = means[mode.astype(int)] + rng.standard_normal((q, 2)) * stds[mode.astype(int)][:, None]
+    covs = np.stack([np.eye(2) * s ** 2 for s in stds])
+    u = hdr_levels(x, np.broadcast_to(means, (q, 2, 2)), np.broadcast_to(covs, (q, 2, 2, 2)),
+                   np.broadcast_to(weights, (q, 2)))
+    for level in (0.5, 0.9, 0.95):
+        assert np.mean(u <= level) == pytest.approx(level, abs=0.025)
+    # a mixture of two identical modes is the Gaussian: the Monte Carlo u agrees with the exact one
+    same = hdr_levels(x[:200], np.zeros((200, 2, 2)), np.broadcast_to(np.eye(2) * 0.09, (200, 2, 2, 2)),
+                      np.full((200, 2), 0.5))
+    exact = hdr_levels(x[:200], np.zeros((200, 1, 2)), np.broadcast_to(np.eye(2) * 0.09, (200, 1, 2, 2)),
+                       np.ones((200, 1)))
+    assert np.max(np.abs(same - exact)) < 0.05
+
+
+def test_association_is_greedy_one_to_one_and_gated():
+    origins = np.array([[0.0, 0.0], [0.1, 0.0], [5.0, 5.0]])
+    truth = np.array([[0.12, 0.0], [np.nan, np.nan], [-0.3, 0.0]])
+    assert associate(origins, truth).tolist() == [2, 0, -1]
+
+
+def test_interpolation_of_the_crowd():
+    stamps = np.array([0.0, 1.0, 2.0])
+    positions = np.array([[[0.0, 0.0], [1.0, 1.0]], [[1.0, 0.0], [np.nan, np.nan]], [[2.0, 0.0], [3.0, 3.0]]])
+    out = interpolate_crowd(stamps, positions, np.array([0.5, 1.0, 1.5, 2.5]))
+    assert out[0, 0].tolist() == [0.5, 0.0] and out[1, 0].tolist() == [1.0, 0.0]
+    assert np.isnan(out[0, 1]).all() and np.isnan(out[2, 1]).all() and np.isnan(out[3]).all()
+
+
+def _crowd(offset: float):
+    """Three pedestrians walking along +x at 1 m/s sampled at 20 Hz; true positions shifted by ``offset`` in y
+    from t = 0.1 s on (so forecasts made at t = 0 from the unshifted state miss them by ``offset``)."""
+    stamps = np.arange(0, 101) * 0.05
+    starts = np.array([[0.0, 0.0], [0.0, 2.0], [3.0, -2.0]])
+    positions = starts[None] + stamps[:, None, None] * np.array([1.0, 0.0])
+    positions[stamps > 0.05, :, 1] += offset
+    return stamps, positions
+
+
+def _steps(positions_now: np.ndarray, stamp: float, std: float, ids=(101, 102, 103)):
+    n = positions_now.shape[0]
+    k = np.arange(1, 21, dtype=float)
+    means = positions_now[:, None, None, :] + (k * 0.2)[None, None, :, None] * np.array([1.0, 0.0])
+    covs = np.broadcast_to(np.eye(2) * std ** 2, (n, 1, 20, 2, 2)).copy()
+    prediction = MixturePrediction(np.array(ids), np.full(n, 0.3), means, covs, np.ones((n, 1)), 0.2, stamp)
+    return step_from_checked(check_prediction(prediction), True)
+
+
+def test_coverage_counts_match_tracks_to_pedestrians():
+    stamps, positions = _crowd(0.0)
+    order = [2, 0, 1]  # tracker order and ids differ from the simulator's
+    steps = [_steps(positions[0][order], 0.0, 0.05, ids=(7, 8, 9))]
+    exact = coverage_counts(steps, stamps, positions)
+    assert exact["coverage_n_s1"] == 3 and exact["coverage_n_s20"] == 3  # 4.0 s < the recorded 5 s
+    assert exact["coverage_95_s1"] == 1.0 and exact["coverage_50_s20"] == 1.0
+    stamps, shifted = _crowd(0.3)  # 6 std off: outside every region
+    missed = coverage_counts(steps, stamps, shifted)
+    assert missed["coverage_95_s1"] == 0.0 and missed["coverage_95_s20"] == 0.0
+    late = [_steps(positions[60][order], 3.0, 0.05)]  # step 20 at 7 s: beyond the recording, not tested
+    counted = coverage_counts(late, stamps, positions)
+    assert counted["coverage_n_s10"] == 3 and counted["coverage_n_s20"] == 0 and math.isnan(counted["coverage_95_s20"])
+
+
+def test_run_metrics_from_a_bag(tmp_path):
+    from dra_mppi_ros.evaluation import score_bag
+    from dra_mppi_ros.evaluation.config import SCORING_SCHEMA
+    from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
+    from dra_mppi_ros.simulation.scenario import Scenario
+
+    scenario = Scenario.from_dict({
+        "name": "unit_corridor", "timeout": 30.0,
+        "robot": {"start": [0.0, 0.0, 0.0], "goal": [20.05, 0.0], "goal_tolerance": 0.5, "radius": 0.3},
+        "pedestrians": {"count": 2, "radius": 0.3, "model": "unimodal"},
+    }).with_run(planner="dra_mppi", seed=3, index=0)
+    t = 100.0 + np.arange(241) / 20.0
+    # pedestrian 42 walks head-on at 1 m/s: centre distance 20 - 3 t is below 0.6 m for t in (6.47, 6.87) s
+    positions, velocities = linear_pedestrians(t, [7, 42], [[10.0, 2.5], [20.0, 0.0]], [[0.0, 0.0], [-1.0, 0.0]])
+    path = write_run_bag(str(tmp_path / "run.bag"), scenario,
+                         SyntheticRun(t, straight_robot(t, 2.0), np.array([7, 42]), positions, velocities),
+                         compute_times=[0.01 + 0.001 * (j % 7) for j in range(61)])
+    score = score_bag(path, SCORING_SCHEMA.defaults())
+    assert not score.failed, score.error
+    assert score.coverage_n_s1 > 50 and score.coverage_95_s1 == 1.0  # forecasts from the true state: exact means
+    assert score.coverage_n_s20 < score.coverage_n_s1  # the last 4 s of forecasts reach past the recording
+    assert score.colliding_steps == 2 and score.collision  # control steps at 6.6 and 6.8 s (forecast times)
+    assert score.expected_collisions >= score.max_cp > 0.5
+    assert score.compute_time_max_ms == pytest.approx(16.0) and score.compute_time_p50_ms == pytest.approx(13.0)
