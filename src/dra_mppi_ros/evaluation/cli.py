@@ -142,7 +142,3 @@ def main(argv: Optional[List[str]] = None) -> int:
           file=sys.stderr)
     return 1 if failed else 0
 
-
-def run() -> None:
-    """Entry point of ``scripts/score_bags``."""
-    sys.exit(main())

@@ -341,7 +341,3 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(markdown(result), end="")
     return 0
 
-
-def run() -> None:
-    """Entry point of ``scripts/compare_replays``."""
-    sys.exit(main())

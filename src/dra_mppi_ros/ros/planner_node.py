@@ -414,5 +414,7 @@ class PlannerNode:
         return markers.marker_array(items)
 
 
-def main() -> None:
+def main() -> int:
+    """``rosrun dra_mppi_ros planner_node``: exit status 0 after a clean shutdown (start-up errors exit non-zero)."""
     run_node("planner", PlannerNode.from_parameters)
+    return 0

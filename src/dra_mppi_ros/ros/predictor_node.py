@@ -111,5 +111,7 @@ class PredictorNode:
             rospy.logerr_throttle(5.0, "%s: prediction failed: %s" % (rospy.get_name(), exc))
 
 
-def main() -> None:
+def main() -> int:
+    """``rosrun dra_mppi_ros predictor_node``: exit status 0 after a clean shutdown (start-up errors exit non-zero)."""
     run_node("predictor", PredictorNode.from_parameters)
+    return 0

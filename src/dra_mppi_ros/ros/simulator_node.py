@@ -265,5 +265,7 @@ def _spin(node: SimulatorNode) -> None:
         rospy.spin()
 
 
-def main() -> None:
+def main() -> int:
+    """``rosrun dra_mppi_ros simulator_node``: exit status 0 after a clean shutdown (start-up errors exit non-zero)."""
     run_node("simulator", SimulatorNode.from_parameters, _spin)
+    return 0

@@ -156,5 +156,7 @@ class TrackerNode:
 
 
 
-def main() -> None:
+def main() -> int:
+    """``rosrun dra_mppi_ros tracker_node``: exit status 0 after a clean shutdown (start-up errors exit non-zero)."""
     run_node("tracker", TrackerNode.from_parameters)
+    return 0

@@ -27,5 +27,6 @@ def report() -> dict:
     return info
 
 
-def main() -> None:
+def main() -> int:
     print(json.dumps(report(), indent=2))
+    return 0
