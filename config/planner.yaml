@@ -50,7 +50,8 @@ cost:
   progress: 4.0            # per metre of progress along the path over the horizon (negative cost)
   lateral: 1.0             # per m^2 of lateral deviation, per step
   speed: 2.0               # per m/s of |v - v_ref|, per step
-  overspeed: 10.0          # per m/s above robot.v_max, per step (samples only; 0: hard clamp in the samples)
+  overspeed: 1.0           # per (m/s)^2 above robot.v_max, per step (samples only; 0: hard clamp in the samples)
+  overspeed_form: quadratic # quadratic: no slope at v_max, so v_ref = v_max cruises at v_ref (linear: paper config)
   rotation: 0.5            # per rad/s of |omega|, per step
   risk_soft: 200.0         # omega_soft, times CP, per step
   risk_hard: 1000.0        # omega_hard, per step with CP > sigma

@@ -67,8 +67,13 @@ COST_SCHEMA = Schema(
         "lateral": Field("float", 1.0, "weight of the squared lateral deviation from the path, per step [1/m^2]",
                          minimum=0.0),
         "speed": Field("float", 2.0, "weight of |v - v_ref| per step [s/m]", minimum=0.0),
-        "overspeed": Field("float", 10.0, "per m/s above robot.v_max per step; > 0 makes v_max soft in the samples "
+        "overspeed": Field("float", 1.0, "weight of the excess above robot.v_max per step (see overspeed_form); > 0 "
+                           "makes v_max soft in the samples "
                            "(the plan itself is always clamped), 0 clamps the samples", minimum=0.0),
+        "overspeed_form": Field("str", "quadratic", "overspeed penalty of the excess e = (v - v_max)_+: quadratic "
+                                "(overspeed * e^2: no slope at v_max, so v_ref = v_max cruises at v_ref) or linear "
+                                "(overspeed * e: the paper configuration's; pulls the cruise below v_max)",
+                                choices=("linear", "quadratic")),
         "rotation": Field("float", 0.5, "weight of |omega| per step [s/rad]", minimum=0.0),
         "risk_soft": Field("float", 200.0, "weight of the collision probability per step (omega_soft)", minimum=0.0),
         "risk_hard": Field("float", 1000.0, "cost per step with CP above the threshold (omega_hard)", minimum=0.0),

@@ -116,8 +116,8 @@ def planner_config_for(scenario: Scenario, base: ConfigSource = None, planner: O
     """The validated planner config of a run.
 
     ``base`` (default ``config/planner.yaml``), then the task from the scenario (reference path start →
-    goal, goal tolerance, v_ref, robot radius, corridor walls), then ``planner`` / ``estimator`` when
-    given, then the scenario's ``planner_overrides``.
+    goal, goal tolerance, v_ref, robot radius, corridor walls unless ``corridor.walls`` is false), then
+    ``planner`` / ``estimator`` when given, then the scenario's ``planner_overrides``.
     """
     corridor = scenario.data["corridor"]
     robot = scenario.data["robot"]
@@ -129,7 +129,9 @@ def planner_config_for(scenario: Scenario, base: ConfigSource = None, planner: O
             "goal": list(map(float, scenario.goal)),
             "goal_tolerance": robot["goal_tolerance"],
         },
-        "boundary": {"y_min": corridor["y_min"], "y_max": corridor["y_max"]},
+        # open space (corridor.walls false): no walls for the planner either
+        "boundary": ({"y_min": corridor["y_min"], "y_max": corridor["y_max"]} if corridor.get("walls", True)
+                     else {"y_min": None, "y_max": None}),
     }
     if planner is not None:
         task["planner"] = planner

@@ -1,4 +1,8 @@
-"""The corridor: an axis-aligned strip ``x_min <= x <= x_max`` between walls at ``y_min`` and ``y_max``."""
+"""The corridor: an axis-aligned strip ``x_min <= x <= x_max`` between walls at ``y_min`` and ``y_max``.
+
+With ``walls`` false the strip is open space: nobody feels or hits a wall (pedestrians, the robot, the
+planner); the bounds only delimit where pedestrians spawn and re-enter (scenario ``corridor.walls``).
+"""
 
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ class Corridor:
     x_max: float = 40.0
     y_min: float = -3.0
     y_max: float = 3.0
+    walls: bool = True
 
     def __post_init__(self) -> None:
         if not (self.x_max > self.x_min and self.y_max > self.y_min):
@@ -28,13 +33,16 @@ class Corridor:
     @classmethod
     def from_scenario(cls, scenario) -> Corridor:
         c = scenario.data["corridor"]
-        return cls(c["x_min"], c["x_max"], c["y_min"], c["y_max"])
+        return cls(c["x_min"], c["x_max"], c["y_min"], c["y_max"], bool(c.get("walls", True)))
 
     @property
     def width(self) -> float:
         return self.y_max - self.y_min
 
     def wall_distance(self, positions: np.ndarray) -> np.ndarray:
-        """Distance (m) of each position [N, 2] to the nearer wall [N] (negative outside the walls)."""
+        """Distance (m) of each position [N, 2] to the nearer wall [N] (negative outside the walls; inf in open
+        space)."""
+        if not self.walls:
+            return np.full(np.asarray(positions).shape[:-1], np.inf)
         y = np.asarray(positions, dtype=float)[..., 1]
         return np.minimum(y - self.y_min, self.y_max - y)

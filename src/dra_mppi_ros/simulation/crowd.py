@@ -154,7 +154,8 @@ class Crowd:
         config = dict(simulator_config or {})
         config.update(scenario.data.get("simulator") or {})
         params = SocialForceParameters.from_config(config, source="simulator")
-        layout = SpawnLayout.from_config(peds.get("spawn"), corridor, tuple(scenario.start[:2]))
+        layout = SpawnLayout.from_config(peds.get("spawn"), corridor, tuple(scenario.start[:2]),
+                                         robot_goal=tuple(scenario.goal))
         count = int(peds["count"])
         positions, directions = layout.initial(count, rng)
         speed_distribution = {
@@ -162,8 +163,13 @@ class Crowd:
             "low": peds["preferred_speed_min"], "high": peds["preferred_speed_max"],
         }
         speeds = draw_preferred_speeds(count, rng=rng, **speed_distribution)
-        goals = np.stack((layout.goal_x(directions), positions[:, 1]), axis=1)
-        velocities = speeds[:, None] * np.stack((directions, np.zeros(count)), axis=1)
+        goals = layout.initial_goals(positions, directions)
+        if layout.circle:  # towards the goal; corridor walkers along +-x
+            to_goal = goals - positions
+            heading = to_goal / np.maximum(np.linalg.norm(to_goal, axis=1, keepdims=True), 1e-9)
+        else:
+            heading = np.stack((directions, np.zeros(count)), axis=1)
+        velocities = speeds[:, None] * heading
         return cls(
             positions, velocities, goals, speeds,
             dt=scenario.sim_dt, corridor=corridor, model=peds["model"], radius=peds["radius"], params=params,
@@ -223,27 +229,33 @@ class Crowd:
         p = self.params
         others_p, others_v = self.positions, self.velocities
         scale = np.ones(n)
+        weight = None
         same = np.eye(n, dtype=bool)
-        if robot_position is not None:
+        if robot_position is not None and p.robot_force_factor > 0.0:
             robot_v = np.zeros(2) if robot_velocity is None else np.asarray(robot_velocity, dtype=float).reshape(2)
             others_p = np.vstack((others_p, np.asarray(robot_position, dtype=float).reshape(1, 2)))
             others_v = np.vstack((others_v, robot_v.reshape(1, 2)))
             scale = np.append(scale, p.robot_distance_scale)
+            if p.robot_force_factor != 1.0:
+                weight = np.append(np.ones(n), p.robot_force_factor)
             same = np.hstack((same, np.zeros((n, 1), dtype=bool)))
         accel = p.desired_factor * desired_forces(
             self.positions, self.velocities, self.goals, self.preferred_speeds, p.relaxation_time
         )
         if p.social_factor > 0.0:
             accel += p.social_factor * social_forces(
-                self.positions, self.velocities, others_p, others_v, p, other_distance_scale=scale, same_agent=same
+                self.positions, self.velocities, others_p, others_v, p, other_distance_scale=scale, same_agent=same,
+                other_weight=weight,
             )
-        if p.obstacle_factor > 0.0:
+        if p.obstacle_factor > 0.0 and self.corridor.walls:
             accel += p.obstacle_factor * wall_forces(
                 self.positions, self.corridor.y_min, self.corridor.y_max, self.radius, p
             )
         self.velocities = cap_speed(self.velocities + accel * self.dt, p.max_speed_factor * self.preferred_speeds)
 
     def _enforce_walls(self) -> None:
+        if not self.corridor.walls:
+            return
         lo, hi = self.corridor.y_min + self.radius, self.corridor.y_max - self.radius
         y = self.positions[:, 1]
         below, above = y < lo, y > hi
@@ -261,7 +273,7 @@ class Crowd:
     def _handle_arrivals(self) -> None:
         if self.layout is None or self.count == 0:
             return
-        arrived = self.layout.arrived(self.positions, self.directions)
+        arrived = self.layout.arrived(self.positions, self.directions, self.goals)
         if not arrived.any():
             return
         self.stats["arrivals"] += int(arrived.sum())
@@ -270,6 +282,10 @@ class Crowd:
             for name in ("ids", "positions", "velocities", "goals", "preferred_speeds", "directions",
                          "diagonal", "noise"):
                 setattr(self, name, getattr(self, name)[keep])
+            return
+        if self.layout.circle:  # turn round: walk back across the circle (same pedestrian)
+            self.goals[arrived] = self.layout.circle_goals(self.positions[arrived])
+            self.directions[arrived] = -self.directions[arrived]
             return
         for i in np.flatnonzero(arrived):
             others = self.positions[np.arange(self.count) != i]

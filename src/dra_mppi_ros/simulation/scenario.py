@@ -7,7 +7,9 @@ recorded run stores the validated scenario (plus run fields: planner, seed, run 
 
 Beyond the schema, :meth:`Scenario.from_dict` checks what the keys mean together: the corridor's bounds
 are ordered, the robot's start and goal lie in the corridor, the spawn layout is valid and the corridor
-holds ``pedestrians.count`` pedestrians (:meth:`SpawnLayout.capacity`). Errors name the scenario's own
+(or the circle) holds ``pedestrians.count`` pedestrians (:meth:`SpawnLayout.capacity`), the ``simulator``
+overrides are valid social-force parameters, and a circle crossing has unimodal (social-force) walkers.
+``corridor.walls: false`` makes the corridor open space (CrowdNav-style scenarios). Errors name the scenario's own
 keys (``corridor.y_min``, ``pedestrians.count``) and the file or topic.
 """
 
@@ -23,6 +25,7 @@ import yaml
 
 from dra_mppi_ros.configuration import ConfigError, Field, Schema, load_yaml, parse_yaml
 from dra_mppi_ros.simulation.corridor import Corridor
+from dra_mppi_ros.simulation.social_force import SIMULATOR_SCHEMA
 from dra_mppi_ros.simulation.spawn import SpawnLayout
 
 ROBOT_SCHEMA = Schema(
@@ -41,6 +44,11 @@ CORRIDOR_SCHEMA = Schema(
         "x_max": Field("float", 40.0, "corridor end (m)"),
         "y_min": Field("float", -3.0, "lower wall (m); 6 m wide in the paper"),
         "y_max": Field("float", 3.0, "upper wall (m)"),
+        "walls": Field(
+            "bool", True,
+            "false: open space (CrowdNav-style): no walls for pedestrians, robot or planner; the bounds only "
+            "delimit where pedestrians spawn and re-enter",
+        ),
     }
 )
 
@@ -119,9 +127,14 @@ def check_consistency(values: Dict[str, Any]) -> None:
                     "robot.%s: %s = %r is outside the corridor (corridor.%s_min %r, corridor.%s_max %r)"
                     % (key, axis, value, axis, low, axis, high)
                 )
-    corridor = Corridor(c["x_min"], c["x_max"], c["y_min"], c["y_max"])
+    corridor = Corridor(c["x_min"], c["x_max"], c["y_min"], c["y_max"], c["walls"])
     peds = values["pedestrians"]
-    layout = SpawnLayout.from_config(peds["spawn"], corridor, (robot["start"][0], robot["start"][1]))
+    layout = SpawnLayout.from_config(peds["spawn"], corridor, (robot["start"][0], robot["start"][1]),
+                                     robot_goal=(robot["goal"][0], robot["goal"][1]))
+    if layout.circle and peds["model"] == "multimodal":
+        raise ConfigError("pedestrians.model: multimodal walkers follow the corridor's x axis; "
+                          "pedestrians.spawn.pattern circle_crossing needs pedestrians.model unimodal")
+    SIMULATOR_SCHEMA.validate(dict(values["simulator"] or {}), where="simulator")
     capacity = layout.capacity()
     if capacity is not None and peds["count"] > capacity:
         raise ConfigError("pedestrians.count: %d %s" % (peds["count"], layout.capacity_text(capacity)))

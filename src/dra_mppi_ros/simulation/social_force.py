@@ -13,6 +13,8 @@ feels, in m/s² (unit mass):
       f_ij = -exp(-|d|/B - (n' B theta)^2) t/|t|  -  sign(theta) exp(-|d|/B - (n B theta)^2) left(t/|t|)
 
   (``left`` rotates by +90°; ``sign(0) = +1``, so an exactly head-on pair still sidesteps);
+- the robot is one more other agent, its force weighted by ``robot_force_factor`` (0: pedestrians
+  ignore the robot);
 - wall force from the nearest corridor wall (pedsim ``Tagent::obstacleForce``):
   ``exp(-(d_w - r) / sigma_w) n_w`` with ``d_w`` the centre–wall distance and ``n_w`` the wall normal.
 
@@ -75,6 +77,12 @@ SIMULATOR_SCHEMA = Schema(
             "the robot's distance is divided by this in the social force (>1: avoided from farther away); "
             "1 treats the robot as a pedestrian, pedsim_ros robot_diff_scaling_factor is 5", minimum=1e-3,
         ),
+        "robot_force_factor": Field(
+            "float", 1.0,
+            "weight of the robot's social force on pedestrians relative to another pedestrian's: 1 avoids the robot "
+            "as a pedestrian, 0 makes pedestrians oblivious of the robot (they still avoid each other and the walls)",
+            minimum=0.0,
+        ),
     },
     doc="Social-force crowd parameters (dra_mppi_ros.simulation.social_force).",
 )
@@ -96,6 +104,7 @@ class SocialForceParameters:
     obstacle_sigma: float = 0.2
     max_speed_factor: float = 1.3
     robot_distance_scale: float = 1.0
+    robot_force_factor: float = 1.0
 
     @classmethod
     def from_config(cls, config: Optional[Mapping[str, Any]] = None, source: str = "") -> SocialForceParameters:
@@ -119,13 +128,15 @@ def desired_forces(positions: np.ndarray, velocities: np.ndarray, goals: np.ndar
 def social_forces(positions: np.ndarray, velocities: np.ndarray, other_positions: np.ndarray,
                   other_velocities: np.ndarray, params: SocialForceParameters,
                   other_distance_scale: Optional[np.ndarray] = None,
-                  same_agent: Optional[np.ndarray] = None) -> np.ndarray:
+                  same_agent: Optional[np.ndarray] = None,
+                  other_weight: Optional[np.ndarray] = None) -> np.ndarray:
     """Summed pedsim social force [N, 2] on N agents from M others (unweighted by ``social_factor``).
 
     ``positions``/``velocities`` [N, 2] of the agents that feel the force, ``other_*`` [M, 2] of the
     agents that exert it (usually the same N plus the robot). ``other_distance_scale`` [M] divides the
     distance to each other agent (the robot's ``robot_distance_scale``; 1 elsewhere); ``same_agent``
-    [N, M] bool marks pairs that are the same agent (no self-force). Agents at the same position, or
+    [N, M] bool marks pairs that are the same agent (no self-force); ``other_weight`` [M] scales the force each
+    other agent exerts (the robot's ``robot_force_factor``; 1 elsewhere). Agents at the same position, or
     beyond ``neighbor_range`` (unscaled distance), exert nothing.
     """
     n, m = positions.shape[0], other_positions.shape[0]
@@ -156,6 +167,8 @@ def social_forces(positions: np.ndarray, velocities: np.ndarray, other_positions
     left = np.stack((-t_hat[..., 1], t_hat[..., 0]), axis=-1)
     pair_force = velocity_amount[..., None] * t_hat + angle_amount[..., None] * left
     pair_force = np.where(active[..., None], pair_force, 0.0)
+    if other_weight is not None:
+        pair_force = pair_force * np.asarray(other_weight, dtype=float)[None, :, None]
     return pair_force.sum(axis=1)
 
 

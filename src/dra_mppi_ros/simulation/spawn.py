@@ -8,6 +8,16 @@ A pedestrian who reaches its goal re-enters at its own end as a new person (new 
 preferred speed), so the number of pedestrians, hence the density, stays constant for the whole run
 (``respawn: false`` removes arrivals instead).
 
+Patterns (``pattern``): ``corridor`` (the above, the paper's; with ``corridor.walls: false`` it is
+CrowdNav-style *parallel traffic* in open space) and ``circle_crossing`` (CrowdNav's circle crossing,
+Chen et al. 2019): pedestrians start on a circle of ``circle_radius`` around ``circle_centre`` (default:
+the midpoint of the robot's start and goal), each position moved by a uniform draw within
+``circle_noise`` in x and y, and walk to the antipode of their start (through the centre, across the
+robot's path); an arrival turns round and walks back to the antipode of where it stands (same
+pedestrian, so the density stays constant; ``respawn: false`` removes arrivals instead). Circle starts
+keep ``robot_clearance`` from the robot's start *and* goal; the capacity is the number of points
+``min_separation`` apart on the circle outside those clearances.
+
 Initial positions are drawn by rejection sampling: at least ``min_separation`` from each other and
 ``robot_clearance`` from the robot's start. How many pedestrians fit is bounded by a square lattice
 of spacing ``min_separation`` over the spawn areas (:meth:`SpawnLayout.capacity`): a scenario asking
@@ -34,8 +44,24 @@ LOGGER = logging.getLogger(__name__)
 #: Tolerance (in lattice steps) when counting lattice points within a closed interval.
 _LATTICE_EPS = 1e-9
 
+PATTERNS = ("corridor", "circle_crossing")
+
 SPAWN_SCHEMA = Schema(
     {
+        "pattern": Field(
+            "str", "corridor", "corridor: lanes along x, +x walkers ahead of the robot, -x walkers met head-on, "
+            "re-entry at the ends; circle_crossing: CrowdNav's circle, each walking to the antipode", choices=PATTERNS,
+        ),
+        "circle_radius": Field("float", 6.0, "circle_crossing: radius (m) of the start circle", minimum=0.0,
+                               exclusive_minimum=True),
+        "circle_centre": Field(
+            "list", None, "circle_crossing: centre [x, y] (m); null: the midpoint of robot.start and robot.goal",
+            item="float", length=2, nullable=True,
+        ),
+        "circle_noise": Field(
+            "float", 0.5, "circle_crossing: each start moved by U(-noise, noise) in x and y (m), CrowdNav 0.5",
+            minimum=0.0,
+        ),
         "forward_fraction": Field(
             "float", 0.5, "fraction of pedestrians walking with the robot (+x); the rest walk towards it",
             minimum=0.0, maximum=1.0,
@@ -82,13 +108,18 @@ class SpawnLayout:
     respawn: bool = True
     goal_margin: float = 0.5
     max_tries: int = 50
+    pattern: str = "corridor"
+    circle_radius: float = 6.0
+    circle_centre: Optional[Tuple[float, float]] = None
+    circle_noise: float = 0.5
+    robot_goal: Optional[Tuple[float, float]] = None
 
     @classmethod
     def from_config(cls, config: Optional[Mapping[str, Any]], corridor: Corridor,
                     robot_start: Tuple[float, float] = (0.0, 0.0), where: str = "pedestrians.spawn",
-                    source: str = "") -> SpawnLayout:
+                    source: str = "", robot_goal: Optional[Tuple[float, float]] = None) -> SpawnLayout:
         """Validate ``config`` (the scenario's ``pedestrians.spawn``); errors name ``where``.key and
-        the file ``source`` when given."""
+        the file ``source`` when given. ``robot_goal`` (circle_crossing: the default centre, kept clear)."""
         prefix = (source + ": ") if source else ""
         if config is not None and not isinstance(config, Mapping):
             raise ConfigError("%s%s: expected a mapping, got %r" % (prefix, where, config))
@@ -103,7 +134,18 @@ class SpawnLayout:
                 "%s%s.wall_clearance: %r leaves no room in a %r m wide corridor (corridor.y_min %r, corridor.y_max %r)"
                 % (prefix, where, values["wall_clearance"], corridor.width, corridor.y_min, corridor.y_max)
             )
-        return cls(corridor=corridor, robot_start=(float(robot_start[0]), float(robot_start[1])), **values)
+        if values["circle_centre"] is not None:
+            values["circle_centre"] = (float(values["circle_centre"][0]), float(values["circle_centre"][1]))
+        elif values["pattern"] == "circle_crossing":
+            goal = robot_start if robot_goal is None else robot_goal
+            values["circle_centre"] = (0.5 * (robot_start[0] + goal[0]), 0.5 * (robot_start[1] + goal[1]))
+        goal = None if robot_goal is None else (float(robot_goal[0]), float(robot_goal[1]))
+        return cls(corridor=corridor, robot_start=(float(robot_start[0]), float(robot_start[1])), robot_goal=goal,
+                   **values)
+
+    @property
+    def circle(self) -> bool:
+        return self.pattern == "circle_crossing"
 
     # ------------------------------------------------------------------------------------------
     def lane_range(self) -> Tuple[float, float]:
@@ -124,6 +166,9 @@ class SpawnLayout:
         capacity = self.capacity()
         if capacity is not None and count > capacity:
             raise ConfigError("pedestrians.count: %d %s" % (count, self.capacity_text(capacity)))
+        if self.circle:
+            positions = self._circle_initial(count, rng)
+            return positions, np.where(self.circle_goals(positions)[:, 0] >= positions[:, 0], 1.0, -1.0)
         n_forward, _ = self.split(count)
         directions = np.where(np.arange(count) < n_forward, 1.0, -1.0)
         positions = np.zeros((count, 2))
@@ -152,6 +197,63 @@ class SpawnLayout:
             positions = self._lattice_layout(n_forward, count - n_forward, rng)
         return positions, directions
 
+    # ---- circle crossing -------------------------------------------------------------------------
+    def _robot_points(self) -> np.ndarray:
+        points = [self.robot_start] + ([self.robot_goal] if self.robot_goal is not None else [])
+        return np.asarray(points, dtype=float)
+
+    def _circle_lattice(self) -> np.ndarray:
+        """Points [P, 2] on the circle, ``min_separation`` apart (chord), clear of the robot's start and goal."""
+        r = self.circle_radius
+        if self.min_separation <= 0.0:
+            n = 360
+        elif self.min_separation >= 2.0 * r:
+            n = 1
+        else:
+            n = max(1, int(math.floor(math.pi / math.asin(self.min_separation / (2.0 * r)) + _LATTICE_EPS)))
+        angles = 2.0 * math.pi * np.arange(n) / n
+        centre = np.asarray(self.circle_centre, dtype=float)
+        points = centre + r * np.stack((np.cos(angles), np.sin(angles)), axis=1)
+        robot = self._robot_points()
+        clear = np.all(np.linalg.norm(points[:, None, :] - robot[None], axis=2) >= self.robot_clearance, axis=1)
+        return points[clear]
+
+    def _circle_initial(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        centre = np.asarray(self.circle_centre, dtype=float)
+        robot = self._robot_points()
+        positions = np.zeros((count, 2))
+        crowded = False
+        for i in range(count):
+            for _ in range(self.max_tries):
+                angle = rng.uniform(0.0, 2.0 * math.pi)
+                candidate = centre + self.circle_radius * np.array([math.cos(angle), math.sin(angle)])
+                candidate = candidate + rng.uniform(-self.circle_noise, self.circle_noise, size=2)
+                if np.min(np.linalg.norm(robot - candidate, axis=1)) < self.robot_clearance:
+                    continue
+                if i and np.min(np.linalg.norm(positions[:i] - candidate, axis=1)) < self.min_separation:
+                    continue
+                break
+            else:
+                crowded = True
+                break
+            positions[i] = candidate
+        if crowded:
+            LOGGER.warning("spawn: no free spot on the circle found by %d random draws for one of %d pedestrians; the "
+                           "crowd is placed on evenly spaced free points instead", self.max_tries, count)
+            points = self._circle_lattice()
+            positions = points[rng.permutation(points.shape[0])[:count]]
+        return positions
+
+    def circle_goals(self, positions: np.ndarray) -> np.ndarray:
+        """Antipodes [N, 2] of ``positions`` [N, 2] about the circle's centre (circle_crossing goals)."""
+        return 2.0 * np.asarray(self.circle_centre, dtype=float) - np.asarray(positions, dtype=float)
+
+    def initial_goals(self, positions: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Goals [N, 2] of an initial crowd: the opposite end in the own lane (corridor) or the antipode (circle)."""
+        if self.circle:
+            return self.circle_goals(positions)
+        return np.stack((self.goal_x(directions), np.asarray(positions, dtype=float)[:, 1]), axis=1)
+
     # ---- how many pedestrians fit --------------------------------------------------------------
     def capacity(self) -> Optional[int]:
         """The largest crowd :meth:`initial` places with every separation kept (None: no limit).
@@ -161,6 +263,9 @@ class SpawnLayout:
         spacing ``min_separation`` over the lanes (``wall_clearance`` from the walls) that keep
         ``robot_clearance`` from the robot's start.
         """
+        if self.circle:
+            return None if self.min_separation <= 0.0 and self.robot_clearance <= 0.0 else \
+                int(self._circle_lattice().shape[0])
         forward, backward, either = self._lattice_counts()
         fraction = self.forward_fraction
         high = either
@@ -187,6 +292,12 @@ class SpawnLayout:
 
     def capacity_text(self, capacity: int) -> str:
         """Why no more than ``capacity`` pedestrians fit, in the scenario's own keys."""
+        if self.circle:
+            return (
+                "pedestrians do not fit the circle; at most %d do: starts pedestrians.spawn.min_separation %g m apart "
+                "on a circle of pedestrians.spawn.circle_radius %g m, robot_clearance %g m from robot.start and "
+                "robot.goal" % (capacity, self.min_separation, self.circle_radius, self.robot_clearance)
+            )
         return (
             "pedestrians do not fit the spawn areas; at most %d do: spawn centres pedestrians.spawn.min_separation "
             "%g m apart, wall_clearance %g m from the walls (corridor.y_min %g, corridor.y_max %g), robot_clearance "
@@ -282,8 +393,14 @@ class SpawnLayout:
         """Goal x [N]: the opposite end of the corridor for each walking direction [N]."""
         return np.where(directions > 0, self.corridor.x_max, self.corridor.x_min)
 
-    def arrived(self, positions: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """[N] bool: within ``goal_margin`` of (or past) the opposite end."""
+    def arrived(self, positions: np.ndarray, directions: np.ndarray,
+                goals: Optional[np.ndarray] = None) -> np.ndarray:
+        """[N] bool: within ``goal_margin`` of (or past) the opposite end; circle_crossing: within ``goal_margin``
+        (at least 0.1 m) of the goal ``goals`` [N, 2]."""
+        if self.circle:
+            if goals is None:
+                raise ValueError("arrived: circle_crossing needs the goals")
+            return np.linalg.norm(positions - goals, axis=1) <= max(self.goal_margin, 0.1)
         x = positions[:, 0]
         return np.where(
             directions > 0, x >= self.corridor.x_max - self.goal_margin, x <= self.corridor.x_min + self.goal_margin
