@@ -15,7 +15,8 @@ The terms (paper eq. (cost); weights in ``config/planner.yaml`` ``cost``):
 - ``tracking``: progress shortfall against the arc length reached at ``v_ref`` + lateral deviation^2;
 - ``speed``: |speed along the path - v_ref| (v_ref capped near the goal);
 - ``rotation``: |omega|;
-- ``overspeed``: speed above ``robot.v_max`` (samples may exceed it; weight 0: no term);
+- ``overspeed``: speed above ``robot.v_max`` (samples may exceed it; quadratic by default, linear as the
+  paper configuration; weight 0: no term);
 - ``walls``: inside the wall margin (hard per step + soft per metre);
 - ``risk``: ``omega_soft * P_t + omega_hard * 1[P_t > sigma]`` with ``P`` from a risk estimator (DRA-MPPI);
 - ``proximity``: vanilla MPPI's distance cost around the mean predicted positions.
@@ -126,13 +127,27 @@ class RotationCritic(Critic):
 
 
 class OverspeedCritic(Critic):
+    """Speed above ``robot.v_max`` in the samples (soft limit; the applied plan is always clamped).
+
+    ``overspeed_form: quadratic`` (default): ``overspeed * sum_t (v_t - v_max)_+^2``; ``linear`` (the paper
+    configuration's): ``overspeed * sum_t (v_t - v_max)_+``. The linear form puts a kink of slope
+    ``overspeed`` at ``v_max``: with ``v_ref = v_max`` the nominal plan sits on it, samples above pay
+    ``speed + overspeed`` per m/s and samples below only ``speed``, so MPPI's weighted average of symmetric
+    noise is pulled below ``v_max`` (measured on the empty corridor with v_max = v_ref = 2 m/s: 20.5 s
+    instead of 18.6 s, ~1.7 m/s). The quadratic penalty has no slope at ``v_max``, so the average is unbiased
+    to first order while large excursions are still penalised (18.75 s; at v_max = v_ref = 1 m/s 35.9 s for
+    a 35.7 s ideal)."""
+
     name = "overspeed"
 
     def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
         weight = ctx.weights["overspeed"]
         if weight <= 0.0:
             return CriticResult(None)
-        return CriticResult(weight * (traj.v[:, 1:] - ctx.v_max).clamp_min(0.0).sum(dim=1))
+        excess = (traj.v[:, 1:] - ctx.v_max).clamp_min(0.0)
+        if ctx.weights.get("overspeed_form", "linear") == "quadratic":
+            excess = excess * excess
+        return CriticResult(weight * excess.sum(dim=1))
 
 
 class WallsCritic(Critic):
