@@ -42,6 +42,7 @@ catkin_install_python(
   scripts/replay
   scripts/score_bags
   scripts/simulator_node
+  scripts/sweep
   scripts/tracker_node
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )

@@ -1,0 +1,78 @@
+"""scripts/sweep: the grid, the statistics, the Pareto front, and one tiny end-to-end sweep (4 short runs)."""
+
+from __future__ import annotations
+
+import copy
+import csv
+import math
+import os
+
+import pytest
+import yaml
+
+from dra_mppi_ros.configuration import load_yaml
+from dra_mppi_ros.experiments import sweep
+from dra_mppi_ros.simulation.config_files import config_path
+
+
+def test_wilson_interval_matches_known_values():
+    low, high = sweep.wilson_interval(27, 30)
+    assert abs(low - 0.7438) < 1e-3 and abs(high - 0.9654) < 1e-3  # (p + z²/2n ± z sqrt(...)) / (1 + z²/n)
+    low, high = sweep.wilson_interval(20, 20)
+    assert high == 1.0 and abs(low - 0.8389) < 1e-3
+    assert all(math.isnan(v) for v in sweep.wilson_interval(0, 0))
+
+
+def test_pareto_front_keeps_the_undominated():
+    points = [(0.9, 20.0), (0.95, 22.0), (0.9, 21.0), (1.0, 25.0), (0.95, 22.0), (0.8, 19.0), (1.0, float("nan"))]
+    assert sweep.pareto_front(points) == [True, True, False, True, True, True, False]
+
+
+def test_grid_and_values():
+    params = [sweep.parse_param("cost.risk_soft=20, 200"), sweep.parse_param("robot.v_max=2.0,2.5"),
+              sweep.parse_param("estimator=null")]
+    configs = sweep.grid(params)
+    assert len(configs) == 4 and configs[0] == {"cost.risk_soft": 20, "robot.v_max": 2.0, "estimator": None}
+    assert sweep.config_slug(configs[0]) == "cost.risk_soft=20__robot.v_max=2.0__estimator=null"
+    base = {"cost": {"speed": 2.0}}
+    assert sweep.with_values(base, configs[0]) == {"cost": {"speed": 2.0, "risk_soft": 20}, "robot": {"v_max": 2.0},
+                                                   "estimator": None}
+    assert base == {"cost": {"speed": 2.0}}
+    for bad in ("cost.risk_soft", "=1", "cost..x=1", "cost.risk_soft="):
+        with pytest.raises(sweep.ConfigError):
+            sweep.parse_param(bad)
+
+
+def test_unknown_key_is_an_error_before_anything_runs(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert sweep.main(["--scenario", "corridor_4_unimodal", "--param", "cost.risk_sotf=1,2", "--out", str(out)]) == 2
+    assert "cost.risk_sotf" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_tiny_sweep_runs_scores_writes_csv_and_plot_and_resumes(tmp_path, capsys):
+    data = copy.deepcopy(load_yaml(config_path("scenarios/corridor_4_unimodal.yaml")))
+    data.update(name="tiny", timeout=3.0)
+    data["pedestrians"]["count"] = 2
+    scenario = tmp_path / "tiny.yaml"
+    scenario.write_text(yaml.safe_dump(data))
+    out = tmp_path / "sweep"
+    argv = ["--scenario", str(scenario), "--param", "robot.v_max=1.0,2.0", "--runs", "2", "--seed", "1000",
+            "--jobs", "1", "--out", str(out), "--quiet"]
+    assert sweep.main(argv) == 0
+    with open(out / "sweep.csv") as stream:
+        rows = list(csv.DictReader(stream))
+    assert [(r["config"], r["scenario"]) for r in rows] == [
+        ("robot.v_max=1.0", "tiny"), ("robot.v_max=2.0", "tiny"), ("robot.v_max=1.0", "all"),
+        ("robot.v_max=2.0", "all")]
+    for row in rows:
+        assert int(row["runs"]) == 2 and int(row["timeouts"]) + int(row["collisions"]) == 2  # 3 s: nobody arrives
+    assert os.path.getsize(out / "pareto.png") > 1000
+    bags = sorted(os.listdir(out / "robot.v_max=1.0" / "tiny"))
+    assert bags[:2] == ["tiny_dra_mppi_000.bag", "tiny_dra_mppi_001.bag"]
+    with open(out / "scores.csv") as stream:
+        scores = list(csv.DictReader(stream))
+    assert [int(r["seed"]) for r in scores] == [1000, 1001, 1000, 1001]
+    capsys.readouterr()
+    assert sweep.main(argv) == 0  # resumed: nothing left to run, the same table
+    assert "(0 to run)" in capsys.readouterr().err
