@@ -10,6 +10,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.prediction.calibration import ResidualCalibrator
 from dra_mppi_ros.prediction.config import PREDICTOR_SCHEMA
 from dra_mppi_ros.prediction.noise_model import motion_noise_covariances, tracker_covariances
 from dra_mppi_ros.types import AgentSnapshot, MixturePrediction
@@ -75,6 +76,11 @@ class Predictor(abc.ABC):
         self.include_tracker_covariance = bool(self.config["include_tracker_covariance"])
         #: Σ_i of the noise model, [T, 2, 2].
         self.motion_covariances = motion_noise_covariances(self.horizon, self.dt, self.noise_std)
+        self.uncertainty = str(self.config["uncertainty"])
+        #: The online calibration of ``uncertainty: calibrated`` (None for the paper's model).
+        self.calibrator: Optional[ResidualCalibrator] = None
+        if self.uncertainty == "calibrated":
+            self.calibrator = ResidualCalibrator(self.horizon, self.dt, self.noise_std, self.config["calibration"])
 
     @property
     @abc.abstractmethod
@@ -82,21 +88,32 @@ class Predictor(abc.ABC):
         """N_m of every prediction this predictor makes."""
 
     def predict(self, snapshot: AgentSnapshot) -> MixturePrediction:
-        """Forecast every agent of ``snapshot`` from ``snapshot.stamp`` on; step i is at stamp + (i+1) dt."""
+        """Forecast every agent of ``snapshot`` from ``snapshot.stamp`` on; step i is at stamp + (i+1) dt.
+
+        With ``uncertainty: calibrated`` the snapshot also updates the calibration (its tracked positions check
+        the earlier forecasts), and the forecast is stored to be checked in turn."""
         agents = AgentArrays.from_snapshot(snapshot)
         n, m, t = len(agents), self.num_modes, self.horizon
+        if self.calibrator is not None:
+            self.calibrator.observe(float(snapshot.stamp), agents.ids, agents.positions)
         if n == 0:
             means, covariances, weights = np.zeros((0, m, t, 2)), np.zeros((0, m, t, 2, 2)), np.zeros((0, m))
         else:
             means, covariances, weights = self._predict_arrays(agents)
+            if self.calibrator is not None:
+                self.calibrator.record(float(snapshot.stamp), agents.ids, means, weights)
         return MixturePrediction(
             ids=agents.ids, radii=agents.radii, means=means, covariances=covariances, weights=weights,
             dt=self.dt, stamp=float(snapshot.stamp), frame_id=snapshot.frame_id,
         )
 
     def base_covariances(self, agents: AgentArrays) -> np.ndarray:
-        """Noise-model covariances [N, T, 2, 2], plus the tracker's when configured."""
-        covariances = np.broadcast_to(self.motion_covariances, (len(agents), self.horizon, 2, 2))
+        """Motion covariances [N, T, 2, 2] (the paper's noise model, or the calibrated ones in each agent's heading
+        frame), plus the tracker's when configured."""
+        if self.calibrator is not None:
+            covariances = self.calibrator.covariances(agents.positions, agents.velocities)
+        else:
+            covariances = np.broadcast_to(self.motion_covariances, (len(agents), self.horizon, 2, 2))
         if self.include_tracker_covariance:
             covariances = covariances + tracker_covariances(
                 agents.position_covariances, agents.velocity_covariances, self.horizon, self.dt

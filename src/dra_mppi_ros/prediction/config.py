@@ -31,6 +31,39 @@ MARKOV_CHAIN_SCHEMA = Schema(
     doc="Markov-chain mixture predictor (paper: Pedestrians with Mixture of Gaussians).",
 )
 
+#: Ways the predictors set their covariances (``uncertainty``).
+UNCERTAINTY_MODELS = ("paper", "calibrated")
+
+CALIBRATION_SCHEMA = Schema(
+    {
+        "window": Field("int", 300, "residuals kept per horizon step and context (sliding window)", minimum=1),
+        "prior_weight": Field(
+            "float", 20.0, "pseudo-residuals of the prior (the paper's model with noise_std) in each estimate",
+            minimum=0.0,
+        ),
+        "min_samples": Field("int", 30, "residuals of a step before its conformal scale is used", minimum=1),
+        "coverage": Field(
+            "float", 0.95, "level whose region the conformal scale matches to the recent residuals",
+            minimum=0.01, maximum=0.999,
+        ),
+        "interaction_distance": Field(
+            "float", 1.5, "m: a forecast whose agent has another agent this close is calibrated on its own "
+            "('close' context); 0: one context", minimum=0.0,
+        ),
+        "max_gap": Field("float", 0.5, "s: longest track gap interpolated over to check a forecast", minimum=0.0),
+        "max_residual_speed": Field(
+            "float", 2.5, "m/s: residuals beyond this x elapsed + 0.5 m are tracking errors and dropped",
+            minimum=0.0,
+        ),
+        "min_speed": Field(
+            "float", 0.2, "m/s: slower agents' residuals are taken in the world frame, not the heading frame",
+            minimum=0.0,
+        ),
+    },
+    doc="Calibrated uncertainty (uncertainty: calibrated): online per-step residual covariances "
+        "(dra_mppi_ros.prediction.calibration).",
+)
+
 PREDICTOR_SCHEMA = Schema(
     {
         "name": Field("str", "constant_velocity", "predictor to use", choices=PREDICTOR_NAMES),
@@ -41,6 +74,13 @@ PREDICTOR_SCHEMA = Schema(
             "std s of the velocity noise w_t (m/s), Sigma_w = s^2 I; step i adds (i+1) dt^2 Sigma_w "
             "(paper: 0.3 in simulation, 0.1 on the real robot)", minimum=1e-6,
         ),
+        "uncertainty": Field(
+            "str", "paper",
+            "paper: Sigma_i = (i+1) dt^2 s^2 I (the paper's model); calibrated: per-step covariances learnt online "
+            "from the predictor's own forecast errors, the paper's model as their prior (calibration section)",
+            choices=UNCERTAINTY_MODELS,
+        ),
+        "calibration": CALIBRATION_SCHEMA,
         "include_tracker_covariance": Field(
             "bool", False,
             "add the tracker's uncertainty: position cov + (i+1)^2 dt^2 velocity cov",
