@@ -19,6 +19,7 @@ The terms (paper eq. (cost); weights in ``config/planner.yaml`` ``cost``):
   paper configuration; weight 0: no term);
 - ``walls``: inside the wall margin (hard per step + soft per metre);
 - ``risk``: ``omega_soft * P_t + omega_hard * 1[P_t > sigma]`` with ``P`` from a risk estimator (DRA-MPPI);
+  optionally a risk budget over the horizon (:func:`risk_profile_cost`: sigma strict for the first steps);
 - ``proximity``: vanilla MPPI's distance cost around the mean predicted positions.
 """
 
@@ -198,8 +199,34 @@ class RiskCritic(Critic):
         cp = torch.as_tensor(cp, dtype=positions.dtype, device=positions.device)
         cp = torch.nan_to_num(cp, nan=1.0, posinf=1.0, neginf=0.0).clamp(0.0, 1.0)
         w = ctx.weights
-        return CriticResult(risk_cost(cp, ctx.threshold, w["risk_soft"], w["risk_hard"]),
-                            cp.amax(dim=1) > ctx.threshold, cp)
+        cost, violates = risk_profile_cost(cp, ctx.threshold, w)
+        return CriticResult(cost, violates, cp)
+
+
+def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any]) -> Tuple[torch.Tensor, torch.Tensor]:
+    """``(cost [K], violates [K])`` of the CP ``cp`` [K, T] under the risk's time profile (``cost`` weights ``w``).
+
+    Paper form (``risk_strict_steps`` null, ``risk_discount`` 1): ``sum_t omega_soft P_t + omega_hard 1[P_t >
+    sigma]``, a rollout violating when any step's CP exceeds sigma. A risk budget over the horizon: only the first
+    ``risk_strict_steps`` steps are a constraint (``omega_hard`` per step over sigma, the violation flag that the
+    best-sample fallback and the status use: where the forecast is informative and the paper reports its CP); later
+    steps pay ``risk_tail_hard`` per step over sigma and the soft term only. ``risk_discount`` gamma weighs step t
+    (t = 1..T) by gamma^(t-1) in the soft and tail terms (the forecast's information decays with t).
+    """
+    steps = cp.shape[1]
+    strict = w.get("risk_strict_steps")
+    strict = steps if strict is None else max(0, min(int(strict), steps))
+    gamma = float(w.get("risk_discount", 1.0))
+    over = cp > threshold
+    if strict == steps and gamma == 1.0:
+        return risk_cost(cp, threshold, w["risk_soft"], w["risk_hard"]), over.any(dim=1)
+    profile = gamma ** torch.arange(steps, dtype=cp.dtype, device=cp.device)
+    over_f = over.to(cp.dtype)
+    cost = w["risk_soft"] * (cp * profile).sum(dim=1) + w["risk_hard"] * over_f[:, :strict].sum(dim=1)
+    if strict < steps:
+        cost = cost + w.get("risk_tail_hard", 0.0) * (over_f[:, strict:] * profile[strict:]).sum(dim=1)
+    violates = over[:, :strict].any(dim=1) if strict else torch.zeros_like(over[:, 0])
+    return cost, violates
 
 
 class ProximityCritic(Critic):

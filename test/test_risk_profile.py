@@ -1,0 +1,41 @@
+"""The risk's time profile (cost.risk_strict_steps, risk_tail_hard, risk_discount): the paper's form by default."""
+
+from __future__ import annotations
+
+import torch
+
+from dra_mppi_ros.planning.config import COST_SCHEMA
+from dra_mppi_ros.planning.costs import risk_cost
+from dra_mppi_ros.planning.critics import risk_profile_cost
+
+
+def weights(**changes):
+    w = COST_SCHEMA.defaults()
+    w.update(changes)
+    return w
+
+
+def test_defaults_are_the_paper_form():
+    cp = torch.rand(50, 20, generator=torch.Generator().manual_seed(0)) * 0.1
+    cost, violates = risk_profile_cost(cp, 0.05, weights())
+    assert torch.equal(cost, risk_cost(cp, 0.05, 200.0, 1000.0))
+    assert torch.equal(violates, cp.amax(dim=1) > 0.05)
+
+
+def test_strict_steps_make_only_the_first_steps_a_constraint():
+    cp = torch.zeros(3, 10)
+    cp[0, 1] = 0.2   # over sigma inside the strict part
+    cp[1, 6] = 0.2   # over sigma beyond it
+    cost, violates = risk_profile_cost(cp, 0.05, weights(risk_strict_steps=4, risk_tail_hard=50.0, risk_soft=10.0))
+    assert violates.tolist() == [True, False, False]
+    assert torch.allclose(cost, torch.tensor([10 * 0.2 + 1000.0, 10 * 0.2 + 50.0, 0.0]))
+    _, none = risk_profile_cost(cp, 0.05, weights(risk_strict_steps=0))
+    assert not none.any()
+
+
+def test_discount_weighs_later_steps_less():
+    cp = torch.zeros(2, 5)
+    cp[0, 0] = 0.01
+    cp[1, 4] = 0.01
+    cost, _ = risk_profile_cost(cp, 0.05, weights(risk_discount=0.5, risk_soft=100.0))
+    assert torch.allclose(cost, torch.tensor([1.0, 0.0625]))
