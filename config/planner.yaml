@@ -83,3 +83,24 @@ agents:
   relevance_margin: 3.0    # m beyond the robot's reach (v_max * T * dt) where agents are ignored
   covariance_floor: 1.0e-6 # m^2 added to covariance diagonals
   vanilla_prediction: mean # vanilla_mppi: mean (mixture mean) | modes (every mode with weight > 0)
+
+sh_mpc:                    # planner: sh_mpc (scenario-based MPC, CasADi + IPOPT; planning/sh_mpc.py)
+  scenarios: 500           # joint scenarios S per step, sampled from the mixtures
+  confidence: 0.001        # beta of the sample-and-discard bound P[violation > sigma] <= beta
+  support: 2               # support dimension of one step's scenario program
+  max_constraints: 8       # half-spaces per step (the closest agent modes; IPOPT time grows with them)
+  interaction_range: 4.0   # m; farther agent modes give no constraint
+  side_angle: 45.0         # deg; normals kept this far from the path direction (side chosen per agent)
+  lateral: 1.0             # per m^2 of lateral deviation, per step
+  speed: 2.0               # per (m/s)^2 of the speed along the path - v_ref, per step
+  heading: 1.0             # per unit of 1 - cos(psi - path direction), per step
+  rotation: 0.1            # per (rad/s)^2, per step
+  acceleration: 0.05       # per (m/s^2)^2, per step
+  yaw_acceleration: 0.02   # per (rad/s^2)^2, per step
+  slack: 1000.0            # per m of slack (L1 + L2) relaxing infeasible constraints
+  slack_tolerance: 0.001   # m; more is reported as a relaxed plan
+  max_iter: 40             # IPOPT iterations per step
+  max_time: 0.15           # s, IPOPT wall-clock limit per step
+  tolerance: 0.0001        # IPOPT tol
+  accept_inexact: true     # an iterate stopped by max_iter/max_time is used when feasible (false: brake)
+  feasibility_tolerance: 0.001  # largest constraint violation of an accepted inexact iterate

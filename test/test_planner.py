@@ -11,15 +11,14 @@ import os
 import numpy as np
 import pytest
 import torch
+from planner_scenes import COMBINED_RADIUS, DT, SIGMA, T, closed_loop, corridor_planner, cv_prediction
 
 from dra_mppi_ros.configuration import ConfigError, load_yaml
 from dra_mppi_ros.planning import (
     PLANNER_SCHEMA,
     STATUS_BRAKING,
     STATUS_GOAL_REACHED,
-    MppiPlanner,
     make_planner,
-    merge_config,
     planner_from_yaml,
 )
 from dra_mppi_ros.risk import joint_collision_probability
@@ -27,8 +26,6 @@ from dra_mppi_ros.types import MixturePrediction
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PLANNER_YAML = os.path.join(ROOT, "config", "planner.yaml")
-T, DT, SIGMA = 20, 0.2, 0.05
-COMBINED_RADIUS = 0.6  # robot 0.3 + pedestrian 0.3
 
 
 @pytest.fixture(autouse=True)
@@ -37,49 +34,6 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
-
-
-def corridor_planner(**overrides) -> MppiPlanner:
-    base = {
-        "device": "cpu",
-        "reference": {"path": [[0.0, 0.0], [80.0, 0.0]]},
-        "boundary": {"y_min": -3.0, "y_max": 3.0},
-    }
-    return make_planner(merge_config(base, overrides))
-
-
-def cv_prediction(now, positions, velocities, noise=0.3, radius=0.3) -> MixturePrediction:
-    positions = np.asarray(positions, float).reshape(-1, 2)
-    velocities = np.asarray(velocities, float).reshape(-1, 2)
-    n = len(positions)
-    t = DT * np.arange(1, T + 1)
-    means = positions[:, None, None, :] + velocities[:, None, None, :] * t[None, None, :, None]
-    var = 0.05**2 + (noise * DT) ** 2 * np.arange(1, T + 1)
-    cov = np.broadcast_to(var[None, None, :, None, None] * np.eye(2), (n, 1, T, 2, 2)).copy()
-    return MixturePrediction(np.arange(n), np.full(n, radius), means, cov, np.ones((n, 1)), DT, stamp=now)
-
-
-def closed_loop(planner, steps, pedestrians=(), velocities=None, v0=0.0):
-    """Run ``steps`` control periods; pedestrians move at constant velocity. Returns a log dict."""
-    state = np.array([0.0, 0.0, 0.0, v0, 0.0])
-    peds = np.asarray(pedestrians, float).reshape(-1, 2)
-    vels = np.zeros_like(peds) if velocities is None else np.asarray(velocities, float).reshape(-1, 2)
-    log = {"states": [], "cp_first": [], "results": [], "min_distance": np.inf}
-    for i in range(steps):
-        now = i * DT
-        prediction = cv_prediction(now, peds, vels) if len(peds) else None
-        result = planner.plan(state, prediction, now)
-        assert np.all(np.isfinite(result.command))
-        log["results"].append(result)
-        log["cp_first"].append(result.diagnostics.cp_first)
-        for _ in range(4):
-            state = planner.model.track_velocity_command(state, result.command[0], result.command[1], DT / 4)
-            peds = peds + vels * DT / 4
-            if len(peds):
-                log["min_distance"] = min(log["min_distance"], float(np.linalg.norm(peds - state[:2], axis=1).min()))
-        log["states"].append(state.copy())
-    log["states"] = np.array(log["states"])
-    return log
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -105,7 +59,7 @@ def test_unknown_and_bad_keys_raise_config_error():
     with pytest.raises(ConfigError, match="cost.speeed"):
         make_planner({"cost": {"speeed": 1.0}})
     with pytest.raises(ConfigError, match="planner"):
-        make_planner({"planner": "frenet"})
+        make_planner({"planner": "no_such_planner"})
     with pytest.raises(ConfigError, match="estimator"):
         make_planner({"estimator": "no_such_method"})
     with pytest.raises(ConfigError, match="plan_estimator"):
@@ -121,8 +75,8 @@ def test_factory_and_from_yaml_pick_the_variant():
     vanilla = planner_from_yaml(PLANNER_YAML, {"planner": "vanilla_mppi", "device": "cpu"})
     assert vanilla.name == "vanilla_mppi" and vanilla.estimator_name == ""
     assert [c.name for c in vanilla.critics][-1] == "proximity"
-    with pytest.raises(ConfigError, match="planner.yaml.*planner: 'frenet' is not one of"):
-        planner_from_yaml(PLANNER_YAML, {"planner": "frenet"})
+    with pytest.raises(ConfigError, match="planner.yaml.*planner: 'no_such_planner' is not one of"):
+        planner_from_yaml(PLANNER_YAML, {"planner": "no_such_planner"})
 
 
 # ---------------------------------------------------------------------------------------------- behaviour

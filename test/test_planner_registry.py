@@ -90,5 +90,5 @@ def test_a_registered_planner_runs_headless_and_its_bag_scores(registered, tmp_p
 def test_an_unknown_planner_name_is_a_config_error_listing_the_registered_ones():
     from dra_mppi_ros.configuration import ConfigError
 
-    with pytest.raises(ConfigError, match="planner: 'frenet' is not one of 'dra_mppi', 'vanilla_mppi'"):
-        validate_planner_config({"planner": "frenet"})
+    with pytest.raises(ConfigError, match="planner: 'no_such_planner' is not one of 'dra_mppi', 'vanilla_mppi'"):
+        validate_planner_config({"planner": "no_such_planner"})

@@ -138,6 +138,40 @@ AGENTS_SCHEMA = Schema(
     doc="How predictions enter the planner.",
 )
 
+SH_MPC_SCHEMA = Schema(
+    {
+        "scenarios": Field("int", 500, "joint scenarios S sampled per step from the mixtures (all agents at once)",
+                           minimum=10),
+        "confidence": Field("float", 1e-3, "beta: the bound P[violation probability > sigma] <= beta fixes how many "
+                            "support scenarios may be removed (sample-and-discard)", minimum=1e-12, maximum=0.5),
+        "support": Field("int", 2, "support dimension of one step's scenario program (2: a position)", minimum=1),
+        "max_constraints": Field("int", 8, "half-spaces per step (closest agent modes; the rest are dropped)",
+                                 minimum=1),
+        "interaction_range": Field("float", 4.0, "agent modes farther than this from the previous plan [m] give no "
+                                   "constraint", minimum=0.0),
+        "side_angle": Field("float", 45.0, "half-space normals are kept at least this far [deg] from the path "
+                            "direction, towards the side chosen for passing each agent", minimum=0.0, maximum=89.0),
+        "lateral": Field("float", 1.0, "weight of the squared lateral deviation per step [1/m^2]", minimum=0.0),
+        "speed": Field("float", 2.0, "weight of (v cos(psi - path direction) - v_ref)^2 per step [s^2/m^2]",
+                       minimum=0.0),
+        "heading": Field("float", 1.0, "weight of 1 - cos(psi - path direction) per step", minimum=0.0),
+        "rotation": Field("float", 0.1, "weight of omega^2 per step [s^2/rad^2]", minimum=0.0),
+        "acceleration": Field("float", 0.05, "weight of a^2 per step", minimum=0.0),
+        "yaw_acceleration": Field("float", 0.02, "weight of alpha^2 per step", minimum=0.0),
+        "slack": Field("float", 1e3, "weight of the slack (L1 and L2) relaxing infeasible constraints [1/m]",
+                       minimum=0.0),
+        "slack_tolerance": Field("float", 1e-3, "slack above this [m] is reported as a relaxed plan", minimum=0.0),
+        "max_iter": Field("int", 40, "IPOPT iterations per step", minimum=0),
+        "max_time": Field("float", 0.15, "IPOPT wall-clock limit per step [s]", minimum=1e-3),
+        "tolerance": Field("float", 1e-4, "IPOPT tol", minimum=1e-12),
+        "accept_inexact": Field("bool", True, "use an iterate stopped by max_iter / max_time when it is feasible "
+                                "(false: brake, as on any failure)"),
+        "feasibility_tolerance": Field("float", 1e-3, "largest constraint violation of an accepted inexact iterate",
+                                       minimum=0.0),
+    },
+    doc="SH-MPC (scenario-based MPC, CasADi + IPOPT; planning/sh_mpc.py).",
+)
+
 PLANNER_SCHEMA = Schema(
     {
         "planner": Field("str", "dra_mppi", "planner (a name of dra_mppi_ros.planning.registry.PLANNERS)"),
@@ -164,6 +198,7 @@ PLANNER_SCHEMA = Schema(
         "boundary": BOUNDARY_SCHEMA,
         "reference": REFERENCE_SCHEMA,
         "agents": AGENTS_SCHEMA,
+        "sh_mpc": SH_MPC_SCHEMA,
     },
     doc="DRA-MPPI / vanilla MPPI planner.",
 )

@@ -117,8 +117,23 @@ register_planner("dra_mppi", _mppi("dra_mppi"))
 register_planner("vanilla_mppi", _mppi("vanilla_mppi"))
 
 
+def _sh_mpc(cfg: Mapping[str, Any]):
+    from dra_mppi_ros.planning.sh_mpc import ShMpcPlanner  # imports CasADi only when selected
+
+    return ShMpcPlanner(cfg)
+
+
+register_planner("sh_mpc", _sh_mpc)
+
+#: ``name -> (config -> estimator name)`` for the planners outside :data:`MPPI_VARIANTS` that run a risk
+#: estimator (the others run none: "").
+PLANNER_ESTIMATORS: Dict[str, Callable[[Mapping[str, Any]], str]] = {}
+
+
 def estimator_name_for(config: Mapping[str, Any]) -> str:
     """The risk estimator a planner built from the validated ``config`` runs ("" when it runs none)."""
+    if config["planner"] in PLANNER_ESTIMATORS:
+        return PLANNER_ESTIMATORS[config["planner"]](config)
     if "risk" not in MPPI_VARIANTS.get(config["planner"], ()):
         return ""
     return estimator_names(config)[0]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, Dict, Optional
 
 import numpy as np
@@ -42,6 +42,8 @@ class PlanDiagnostics:
     ignored_agents: int = 0
     prediction_age: float = -1.0
     stamp: float = 0.0
+    #: planner-specific diagnostics (e.g. sh_mpc: solver status, iterations, slack, fallback); not in the message
+    extra: Dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> Dict[str, Any]:
         return asdict(self)
