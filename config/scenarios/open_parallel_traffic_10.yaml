@@ -34,11 +34,11 @@ pedestrians:
   spawn:                      # see dra_mppi_ros.simulation.spawn.SPAWN_SCHEMA
     pattern: corridor         # lanes along x in the band
     forward_fraction: 0.5     # half walk with the robot, half towards it
-    forward_x: [1.5, 14.0]
-    backward_x: [1.5, 14.0]
+    forward_x: [1.5, 14.0]    # walking with the robot: ahead of it
+    backward_x: [4.0, 14.0]   # walking towards it: at least 4 m away (closer is a collision at the start)
     wall_clearance: 0.0       # lanes over the whole band
     min_separation: 1.0
-    robot_clearance: 1.5
+    robot_clearance: 2.0
     respawn: true
     goal_margin: 0.5
 perception:
