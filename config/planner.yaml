@@ -3,7 +3,7 @@
 # The cost weights are this implementation's (the paper gives none): a risk violation (risk_hard per
 # step) outweighs any tracking/speed/rotation cost a rollout can collect; risk_soft keeps CP low even
 # below sigma; tracking is soft enough to leave the centreline by ~2 m to pass a pedestrian.
-planner: dra_mppi          # dra_mppi | vanilla_mppi (the paper's baseline: mean predictions, distance cost)
+planner: dra_mppi          # dra_mppi | vanilla_mppi (the paper's baseline: mean predictions, distance cost) | sh_mpc | frenet
 estimator: null            # one of dra_mppi_ros.risk.METHODS; null: the risk package's DEFAULT_METHOD
 plan_estimator: exact      # CP of the applied plan (diagnostics, best-sample fallback); null: same as estimator
 device: auto               # auto (cuda when present) | cpu | cuda | cuda:N
@@ -104,3 +104,16 @@ sh_mpc:                    # planner: sh_mpc (scenario-based MPC, CasADi + IPOPT
   tolerance: 0.0001        # IPOPT tol
   accept_inexact: true     # an iterate stopped by max_iter/max_time is used when feasible (false: brake)
   feasibility_tolerance: 0.001  # largest constraint violation of an accepted inexact iterate
+
+frenet:                    # planner: frenet (risk-aware Frenet lattice; planning/frenet.py); risk: cost.risk_soft/hard
+  lateral_range: 2.4       # m; terminal lateral offsets in [-range, range]
+  lateral_samples: 9
+  speed_samples: 5         # terminal speeds in [0, v_ref]
+  durations: [1.5, 2.5, 4.0]  # s, manoeuvre durations
+  jerk_lateral: 0.05       # per integrated (m/s^3)^2
+  jerk_longitudinal: 0.05  # per integrated (m/s^3)^2
+  deviation: 0.5           # per integrated m^2 of lateral offset
+  speed: 2.0               # per integrated (m/s)^2 of s' - v_ref
+  curvature_max: 4.0       # 1/m, where moving
+  refine_iterations: 2     # FISS-like re-sampling around the best candidates (0: the plain lattice)
+  refine_top: 4            # candidates re-sampled around per refinement

@@ -62,7 +62,7 @@ class BaselinePlanner(LiveTuning):
             self.set_reference_path(ref["path"], ref["goal"])
         lim = self.model.limits
         self._reach = max(abs(lim.v_max), abs(lim.v_min)) * self.horizon * self.dt + cfg["agents"]["relevance_margin"]
-        self.steps = 0
+        self.reset()
 
     # ------------------------------------------------------------------ set-up and live tuning
     def _apply_live(self, cfg: Dict[str, Any]) -> None:

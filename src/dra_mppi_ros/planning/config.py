@@ -172,6 +172,26 @@ SH_MPC_SCHEMA = Schema(
     doc="SH-MPC (scenario-based MPC, CasADi + IPOPT; planning/sh_mpc.py).",
 )
 
+FRENET_SCHEMA = Schema(
+    {
+        "lateral_range": Field("float", 2.4, "terminal lateral offsets d_T span [-range, range] [m]", minimum=0.0),
+        "lateral_samples": Field("int", 9, "terminal lateral offsets sampled", minimum=1),
+        "speed_samples": Field("int", 5, "terminal speeds sampled in [0, v_ref]", minimum=1),
+        "durations": Field("list", [1.5, 2.5, 4.0], "manoeuvre durations T_j [s]", item="float", minimum=0.05),
+        "jerk_lateral": Field("float", 0.05, "weight of the integrated squared lateral jerk", minimum=0.0),
+        "jerk_longitudinal": Field("float", 0.05, "weight of the integrated squared longitudinal jerk",
+                                   minimum=0.0),
+        "deviation": Field("float", 0.5, "weight of the integrated squared lateral offset [1/(m^2 s)]", minimum=0.0),
+        "speed": Field("float", 2.0, "weight of the integrated (s' - v_ref)^2 [s/m^2]", minimum=0.0),
+        "curvature_max": Field("float", 4.0, "largest path curvature of a candidate where moving [1/m]",
+                               minimum=0.0),
+        "refine_iterations": Field("int", 2, "FISS-like refinements: re-sample around the best candidates",
+                                   minimum=0),
+        "refine_top": Field("int", 4, "candidates re-sampled around per refinement", minimum=1),
+    },
+    doc="Risk-aware Frenet lattice planner (planning/frenet.py); risk weights: cost.risk_soft / risk_hard.",
+)
+
 PLANNER_SCHEMA = Schema(
     {
         "planner": Field("str", "dra_mppi", "planner (a name of dra_mppi_ros.planning.registry.PLANNERS)"),
@@ -199,6 +219,7 @@ PLANNER_SCHEMA = Schema(
         "reference": REFERENCE_SCHEMA,
         "agents": AGENTS_SCHEMA,
         "sh_mpc": SH_MPC_SCHEMA,
+        "frenet": FRENET_SCHEMA,
     },
     doc="DRA-MPPI / vanilla MPPI planner.",
 )

@@ -130,6 +130,16 @@ register_planner("sh_mpc", _sh_mpc)
 PLANNER_ESTIMATORS: Dict[str, Callable[[Mapping[str, Any]], str]] = {}
 
 
+def _frenet(cfg: Mapping[str, Any]):
+    from dra_mppi_ros.planning.frenet import FrenetPlanner
+
+    return FrenetPlanner(cfg)
+
+
+register_planner("frenet", _frenet)
+PLANNER_ESTIMATORS["frenet"] = lambda cfg: estimator_names(cfg)[0]
+
+
 def estimator_name_for(config: Mapping[str, Any]) -> str:
     """The risk estimator a planner built from the validated ``config`` runs ("" when it runs none)."""
     if config["planner"] in PLANNER_ESTIMATORS:
