@@ -4,12 +4,18 @@ Culling first (:func:`cull_sigmas` proves the bound): a (step, mode) pair whose 
 more from the bounding box of its step's rollouts is dropped whole, and of the rest only the (rollout,
 step, mode) entries that can hold more than Φ̄(k) of the mode are evaluated (k ≈ 6–6.8, chosen so that
 the joint CP of every (rollout, step) changes by at most :data:`CULL_TOLERANCE` = 1e-9). In a crowd
-most entries are farther apart than that and contribute nothing; ``stats`` counts what survives. The
-surviving entries of every (step, mode) pair are classified once per call:
+most entries are farther apart than that and contribute nothing (``stats`` counts what survives: 6–12 %
+of the K · T · Q entries with 48 pedestrians × 4 modes around the robot).
+
+On CPU tensors with numba the compiled path runs (:mod:`.exact_kernel`, float64 inside): rollouts sorted
+by x per step, each pair visits only the rollouts within its reach, the isotropic entries are evaluated
+in the loop and the surviving anisotropic entries listed for the vectorised Legendre kernel below, the
+joint accumulated per step — no [pairs, K] temporaries. Otherwise (CUDA, no numba) the torch path:
+isotropic pairs reached by some rollout are evaluated densely over K (a dense SIMD pass is cheaper than
+gathering there), anisotropic ones only at their surviving entries. Kernels:
 
 - isotropic (Σ = s² I to 1e-6 relative) → the Poisson series (y = r²/2s² < 16) bucketed by the
-  Horner degree its y needs, or Gauss–Hermite for sharper modes (see :mod:`.disc_mass`), evaluated on
-  the flat list of entries with d < r + k s (one batched kernel per bucket);
+  Horner degree its y needs, or Gauss–Hermite for sharper modes (see :mod:`.disc_mass`);
 - anisotropic → the rotated 1-D Gauss–Legendre kernel, evaluated only for the entries with
   |m₁| < r + kσ₁ and |m₂| < r + kσ₂ in the mode's eigenbasis, in chunks.
 
@@ -35,6 +41,8 @@ from dra_mppi_ros.risk.inputs import MIN_STD, MixtureInputs
 
 #: Relative tolerance under which a covariance counts as isotropic.
 ISOTROPY_TOLERANCE = 1e-6
+#: Batch of the anisotropic entries the compiled path hands to the vectorised Legendre kernel.
+KERNEL_CHUNK = 16384
 #: Largest change of the joint CP of any (rollout, step) that culling may cause (see :func:`cull_sigmas`).
 CULL_TOLERANCE = 1e-9
 
@@ -79,9 +87,11 @@ _KERNEL_STATE: Dict[str, Any] = {}
 _KERNEL_SERIES, _KERNEL_HERMITE, _KERNEL_ANISOTROPIC = 0, 1, 2
 #: (degree, largest y) of each series bucket, capped at SERIES_MAX_Y.
 _BUCKET_LIMITS = tuple((degree, min(max_y, disc_mass.SERIES_MAX_Y)) for degree, max_y in disc_mass.SERIES_BUCKETS)
+#: 1 / n! for n = 0 .. the largest series degree.
+_INV_FACTORIALS = np.array([1.0 / math.factorial(n) for n in range(disc_mass.SERIES_DEGREES[-1] + 1)])
 
 
-def cpu_kernel() -> Optional[Callable[..., Tuple[int, int]]]:
+def cpu_kernel() -> Optional[Tuple[Callable[..., int], Callable[..., int]]]:
     """The compiled CPU kernel of :mod:`.exact_kernel` (compiled once per process, at the first estimator's
     construction), or None when numba is not importable or cannot compile here (then the torch path runs)."""
     if "kernel" not in _KERNEL_STATE:
@@ -136,6 +146,8 @@ class ExactEstimator(RiskEstimator):
 
     def step_agent_probabilities(self, inputs: MixtureInputs) -> torch.Tensor:
         """Per-agent collision probability laid out [T, N_o, K] (the kernels' layout)."""
+        if self._kernel is not None and inputs.positions.device.type == "cpu":
+            return self._kernel_path(inputs, per_agent=True)
         q, mu, cov = inputs.positions, inputs.means, inputs.covariances
         k, steps, n_q, n_o = inputs.num_rollouts, inputs.horizon, inputs.num_modes, inputs.num_agents
         sigmas = cull_sigmas(n_o) if self.cull else math.inf
@@ -166,11 +178,6 @@ class ExactEstimator(RiskEstimator):
             stats["pairs_near"] = int(near.sum())
         else:
             near = torch.ones_like(isotropic)
-        if self._kernel is not None and q.device.type == "cpu":
-            stats["evaluated"] = self._kernel_entries(result, q, flat_mean, cov_tq, isotropic, step_index, radius,
-                                                      weight, target, near, sigmas)
-            self.stats = stats
-            return result.reshape(steps, n_o, k)
         iso_idx = torch.nonzero(near & isotropic).reshape(-1)
         if iso_idx.numel():
             stats["evaluated"] += self._isotropic(result, q_tk, flat_mean, 0.5 * trace, step_index, radius, weight,
@@ -183,149 +190,155 @@ class ExactEstimator(RiskEstimator):
         return result.reshape(steps, n_o, k)
 
     def joint_probability(self, inputs: MixtureInputs) -> torch.Tensor:
+        if self._kernel is not None and inputs.positions.device.type == "cpu":
+            return self._kernel_path(inputs, per_agent=False)
         per_agent = self.step_agent_probabilities(inputs).clamp_(0.0, 1.0)
         survival = (1.0 - per_agent).prod(dim=1)  # [T, K]
         return (1.0 - survival).clamp_(0.0, 1.0).t().contiguous()
 
-    def _kernel_entries(self, result: torch.Tensor, q: torch.Tensor, means: torch.Tensor, cov: torch.Tensor,
-                        isotropic: torch.Tensor, step_index: torch.Tensor, radius: torch.Tensor, weight: torch.Tensor,
-                        target: torch.Tensor, near: torch.Tensor, sigmas: float) -> int:
-        """The compiled path (:mod:`.exact_kernel`, float64): fills ``result`` [T N_o, K], returns the
-        number of entries evaluated."""
-        idx = torch.nonzero(near).reshape(-1)
-        if idx.numel() == 0:
-            return 0
-        q64 = q.detach().to(torch.float64).numpy()
+    def _kernel_path(self, inputs: MixtureInputs, per_agent: bool) -> torch.Tensor:
+        """The compiled path (:mod:`.exact_kernel`, float64 inside): the joint CP [K, T] or, with
+        ``per_agent``, P^o laid out [T, N_o, K]."""
+        listing, accumulate = self._kernel
+        k, steps, n_q, n_o = inputs.num_rollouts, inputs.horizon, inputs.num_modes, inputs.num_agents
+        sigmas = cull_sigmas(n_o)
+        q64 = inputs.positions.detach().to(torch.float64).numpy()
         qx = np.ascontiguousarray(q64[:, :, 0].T)  # [T, K]
         qy = np.ascontiguousarray(q64[:, :, 1].T)
-        order = np.argsort(qx, axis=1, kind="stable")
-        xs = np.ascontiguousarray(np.take_along_axis(qx, order, axis=1))
-        sel = idx.numpy()
-        mu = means.detach().to(torch.float64).numpy()[sel]
-        cv = cov.detach().to(torch.float64).numpy()[sel]
+        # Pairs g = t * Q + i (step t, active mode i), step-major.
+        mu = inputs.means.detach().to(torch.float64).numpy().transpose(1, 0, 2).reshape(-1, 2)
+        cv = inputs.covariances.detach().to(torch.float64).numpy().transpose(1, 0, 2, 3).reshape(-1, 2, 2)
         a, b, c = cv[:, 0, 0], cv[:, 0, 1], cv[:, 1, 1]
-        iso = isotropic.numpy()[sel]
-        r = radius.detach().to(torch.float64).numpy()[sel]
+        trace = a + c
+        iso = (np.abs(a - c) <= ISOTROPY_TOLERANCE * trace) & (np.abs(b) <= ISOTROPY_TOLERANCE * trace)
+        r = np.tile(inputs.radius.detach().to(torch.float64).numpy(), steps)
         floor = MIN_STD**2
-        half_trace = 0.5 * (a + c)
+        half_trace = 0.5 * trace
         spread = np.sqrt((0.5 * (a - c)) ** 2 + b * b)
         var = np.maximum(half_trace, floor)
-        minor_std = np.sqrt(np.maximum(half_trace - spread, floor))
         major_std = np.sqrt(np.maximum(half_trace + spread, floor))
-        angle = 0.5 * np.arctan2(2.0 * b, a - c)
-        ex, ey = -np.sin(angle), np.cos(angle)
-        y = r * r / (2.0 * var)
-        kind = np.full(sel.size, _KERNEL_ANISOTROPIC, dtype=np.int64)
-        degree = np.zeros(sel.size, dtype=np.int64)
-        series = iso & (y <= disc_mass.SERIES_MAX_Y)
-        remaining = series.copy()
-        for bucket_degree, max_y in _BUCKET_LIMITS:
-            band = remaining & (y <= max_y)
-            degree[band] = bucket_degree
-            remaining &= ~band
-        kind[series] = _KERNEL_SERIES
-        left = iso & ~series
-        for row, (min_y, _) in enumerate(disc_mass.HERMITE_NODES):
-            band = left & (y >= min_y)
-            degree[band] = row
-            kind[band] = _KERNEL_HERMITE
-            left &= ~band
-        if bool(left.any()):
-            raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
-        max_degree = disc_mass.SERIES_DEGREES[-1]
-        coef = np.zeros((sel.size, max_degree + 1))
-        if bool(series.any()):
-            coef[series] = disc_mass.series_coefficients(torch.from_numpy(y[series]), max_degree)[:, :, 0].numpy().T
-        if bool(series.any()):
-            # P(n+1, y) / n!: the kernel's Horner chain then needs no division.
-            coef[series] *= np.exp(-np.cumsum(np.log(np.maximum(np.arange(max_degree + 1), 1.0))))[None, :]
         reach = r + sigmas * np.where(iso, np.sqrt(var), major_std)
-        out = np.zeros(result.shape)
-        aniso = kind == _KERNEL_ANISOTROPIC
-        capacity = int(aniso.sum()) * int(q.shape[0])
-        a_m1, a_m2 = np.empty(capacity), np.empty(capacity)
-        a_pair, a_col = np.empty(capacity, dtype=np.int64), np.empty(capacity, dtype=np.int64)
-        w64 = weight.detach().to(torch.float64).numpy()[sel]
-        h_node, h_weight, h_count = _tables()
-        count, count_a = self._kernel(xs, order, qy, step_index.numpy()[sel], np.ascontiguousarray(mu[:, 0]),
-                                      np.ascontiguousarray(mu[:, 1]), reach, kind, degree, coef, var, r, ex, ey,
-                                      minor_std, major_std, float(sigmas), disc_mass.SERIES_MAX_MU, h_node, h_weight,
-                                      h_count, w64, target.numpy()[sel], out, a_m1, a_m2, a_pair, a_col)
-        total = torch.from_numpy(out)
-        if count_a:
-            pair = torch.from_numpy(a_pair[:count_a])
-            dtype = result.dtype
-            mass = disc_mass.anisotropic_mass(torch.from_numpy(a_m1[:count_a]).to(dtype),
-                                              torch.from_numpy(a_m2[:count_a]).to(dtype),
-                                              torch.from_numpy(minor_std).to(dtype)[pair],
-                                              torch.from_numpy(major_std).to(dtype)[pair],
-                                              torch.from_numpy(r).to(dtype)[pair])
-            cols = torch.from_numpy(a_col[:count_a])
-            flat_target = torch.from_numpy(target.numpy()[sel])[pair] * total.shape[1] + cols
-            total.view(-1).index_add_(0, flat_target, mass.to(torch.float64).mul_(torch.from_numpy(w64)[pair]))
-        result.copy_(total)
-        return int(count) + int(count_a)
+        step = np.repeat(np.arange(steps, dtype=np.int64), n_q)
+        # (step, mode) pairs that no rollout of their step can reach: the mean is r + k σ_major or more from
+        # the rollouts' bounding box, hence from every disc (see cull_sigmas).
+        low = np.stack((qx.min(axis=1), qy.min(axis=1)), axis=1)[step]
+        high = np.stack((qx.max(axis=1), qy.max(axis=1)), axis=1)[step]
+        gap = np.maximum(np.maximum(low - mu, mu - high), 0.0)
+        near = np.flatnonzero((gap * gap).sum(axis=1) < reach * reach)
+        stats = {"candidates": k * steps * n_q, "pairs_near": int(near.size), "evaluated": 0}
+        joint = np.zeros((steps, k))
+        agents_out = np.zeros((steps, n_o, k)) if per_agent else np.zeros((0, 0, 0))
+        if near.size:
+            mu, a, b, c, iso, r, var, reach, step = (x[near] for x in (mu, a, b, c, iso, r, var, reach, step))
+            half_trace, spread = half_trace[near], spread[near]
+            major_std = major_std[near]
+            minor_std = np.sqrt(np.maximum(half_trace - spread, floor))
+            angle = 0.5 * np.arctan2(2.0 * b, a - c)
+            ex, ey = -np.sin(angle), np.cos(angle)
+            y = r * r / (2.0 * var)
+            kind = np.full(near.size, _KERNEL_ANISOTROPIC, dtype=np.int64)
+            degree = np.zeros(near.size, dtype=np.int64)
+            series = iso & (y <= disc_mass.SERIES_MAX_Y)
+            remaining = series.copy()
+            for bucket_degree, max_y in _BUCKET_LIMITS:
+                band = remaining & (y <= max_y)
+                degree[band] = bucket_degree
+                remaining &= ~band
+            kind[series] = _KERNEL_SERIES
+            left = iso & ~series
+            for row, (min_y, _) in enumerate(disc_mass.HERMITE_NODES):
+                band = left & (y >= min_y)
+                degree[band] = row
+                kind[band] = _KERNEL_HERMITE
+                left &= ~band
+            if bool(left.any()):
+                raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
+            max_degree = disc_mass.SERIES_DEGREES[-1]
+            coef = np.zeros((near.size, max_degree + 1))
+            if bool(series.any()):
+                # P(n+1, y) / n!: the kernel's Horner chain then needs no division.
+                table = disc_mass.series_coefficients(torch.from_numpy(y[series]), max_degree)[:, :, 0].numpy().T
+                coef[series] = table * _INV_FACTORIALS[None, :]
+            weight = np.tile(inputs.weights.detach().to(torch.float64).numpy(), steps)[near]
+            agent = np.tile(inputs.agent.numpy(), steps)[near]
+            order = np.argsort(qx, axis=1, kind="stable")
+            xs = np.ascontiguousarray(np.take_along_axis(qx, order, axis=1))
+            mx, my = np.ascontiguousarray(mu[:, 0]), np.ascontiguousarray(mu[:, 1])
+            aniso = kind == _KERNEL_ANISOTROPIC
+            capacity = int(aniso.sum()) * k
+            a_m1, a_m2 = np.empty(capacity), np.empty(capacity)
+            a_pair, a_col = np.empty(capacity, dtype=np.int64), np.empty(capacity, dtype=np.int64)
+            n_a = listing(xs, order, qy, step, mx, my, reach, kind, r, ex, ey, minor_std, major_std, float(sigmas),
+                          a_m1, a_m2, a_pair, a_col) if capacity else 0
+            a_mass = np.zeros(n_a)
+            if n_a:
+                dtype = self.dtype
+                std1, std2 = torch.from_numpy(minor_std).to(dtype), torch.from_numpy(major_std).to(dtype)
+                r_t = torch.from_numpy(r).to(dtype)
+                chunk = max(self.chunk, KERNEL_CHUNK)
+                for start in range(0, n_a, chunk):
+                    stop = min(start + chunk, n_a)
+                    pair = torch.from_numpy(a_pair[start:stop])
+                    mass = disc_mass.anisotropic_mass(torch.from_numpy(a_m1[start:stop]).to(dtype),
+                                                      torch.from_numpy(a_m2[start:stop]).to(dtype),
+                                                      std1[pair], std2[pair], r_t[pair])
+                    a_mass[start:stop] = mass.to(torch.float64).numpy()
+            h_node, h_weight, h_count = _tables()
+            scratch = np.empty((n_o, k))
+            n_iso = accumulate(xs, order, qy, step, mx, my, reach, kind, degree, coef, var, r,
+                               disc_mass.SERIES_MAX_MU, h_node, h_weight, h_count, weight, agent, a_mass, a_pair,
+                               a_col, n_a, scratch, joint, agents_out)
+            stats["evaluated"] = int(n_iso) + int(n_a)
+        self.stats = stats
+        if per_agent:
+            return torch.from_numpy(agents_out).to(self.dtype)
+        return torch.from_numpy(np.ascontiguousarray(joint.T)).to(self.dtype)
 
     @staticmethod
     def _isotropic(result: torch.Tensor, q_tk: torch.Tensor, means: torch.Tensor, half_trace: torch.Tensor,
                    step_index: torch.Tensor, radius: torch.Tensor, weight: torch.Tensor, target: torch.Tensor,
                    idx: torch.Tensor, sigmas: float) -> int:
-        """Add the isotropic pairs ``idx``' weighted masses to ``result`` [T * N_o, K], evaluated only at the
-        (pair, rollout) entries closer than r + ``sigmas`` s (all of them when ``sigmas`` is inf); returns
-        the number of entries evaluated. The other arguments are [G] per pair (``q_tk`` [2, T, K])."""
+        """Add the isotropic pairs ``idx``' weighted masses to ``result`` [T * N_o, K], densely over the K
+        rollouts (SIMD-friendly: on CPUs and GPUs a dense pass beats gathering the surviving entries) for
+        the pairs that some rollout reaches within r + ``sigmas`` s; returns the entries evaluated. The
+        other arguments are [G] per pair (``q_tk`` [2, T, K])."""
         k = q_tk.shape[2]
-        variance = half_trace[idx].clamp_min(MIN_STD**2)
-        r_all = radius[idx]
-        y_all = r_all * r_all / (2.0 * variance)
-        # Kernel of each pair: series buckets by degree, then Hermite node counts; pairs ordered by kernel so
-        # that each kernel's entries are one contiguous run.
-        kernel = torch.full_like(idx, -1)
-        bounds = []
-        for number, (_, max_y) in enumerate(disc_mass.SERIES_BUCKETS):
-            bounds.append(("series", number))
-            kernel[(kernel < 0) & (y_all <= min(max_y, disc_mass.SERIES_MAX_Y))] = len(bounds) - 1
-        for number, (min_y, _) in enumerate(disc_mass.HERMITE_NODES):
-            bounds.append(("hermite", number))
-            kernel[(kernel < 0) & (y_all >= min_y)] = len(bounds) - 1
-        if bool((kernel < 0).any()):
-            raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
-        kernel, order = torch.sort(kernel, stable=True)
-        idx, variance, r_all, y_all = idx[order], variance[order], r_all[order], y_all[order]
         step = step_index[idx]
         dx = q_tk[0].index_select(0, step).sub_(means[idx, 0, None])
         dy = q_tk[1].index_select(0, step).sub_(means[idx, 1, None])
         d2 = torch.addcmul(dx.mul_(dx), dy, dy)  # [G_iso, K]
-        if math.isinf(sigmas):
-            entries = torch.arange(d2.numel(), device=d2.device)
-        else:
-            reach = r_all + sigmas * variance.sqrt()
-            entries = torch.nonzero((d2 < (reach * reach)[:, None]).view(-1)).reshape(-1)
-        if entries.numel() == 0:
-            return 0
-        rows = torch.div(entries, k, rounding_mode="floor")
-        cols = entries - rows * k
-        d2e = d2.view(-1)[entries]
-        runs = torch.searchsorted(kernel, torch.arange(len(bounds) + 1, device=kernel.device))
-        pair_runs = runs.tolist()
-        entry_runs = torch.searchsorted(rows, runs).tolist()
-        flat = result.view(-1)
-        for number, (kind, which) in enumerate(bounds):
-            e0, e1 = entry_runs[number], entry_runs[number + 1]
-            if e1 <= e0:
+        variance = half_trace[idx].clamp_min(MIN_STD**2)
+        if not math.isinf(sigmas):
+            reach = radius[idx] + sigmas * variance.sqrt()
+            keep = d2.amin(dim=1) < reach * reach
+            if not bool(keep.all()):
+                d2, idx, variance = d2[keep], idx[keep], variance[keep]
+        r_iso = radius[idx]
+        y = r_iso * r_iso / (2.0 * variance)
+        weight, target = weight[idx], target[idx]
+        remaining = torch.ones_like(y, dtype=torch.bool)
+        for degree, max_y in disc_mass.SERIES_BUCKETS:
+            band = remaining & (y <= min(max_y, disc_mass.SERIES_MAX_Y))
+            remaining &= ~band
+            sel = torch.nonzero(band).reshape(-1)
+            if sel.numel() == 0:
                 continue
-            p0 = pair_runs[number]
-            local = rows[e0:e1]
-            if kind == "series":
-                degree = disc_mass.SERIES_BUCKETS[which][0]
-                coefficients = disc_mass.series_coefficients(y_all[p0:pair_runs[number + 1]], degree)[:, :, 0]
-                coefficients = coefficients[:, local - p0]  # [N + 1, E]
-                mu = d2e[e0:e1].mul_(0.5 / variance[local]).clamp_max_(disc_mass.SERIES_MAX_MU)
-                mass = disc_mass.isotropic_mass_series(mu, coefficients)
-            else:
-                mass = disc_mass.isotropic_mass_hermite(d2e[e0:e1].sqrt_(), variance[local].sqrt(), r_all[local],
-                                                        disc_mass.HERMITE_NODES[which][1])
-            flat.index_add_(0, target[idx[local]] * k + cols[e0:e1], mass.mul_(weight[idx[local]]))
-        return int(entries.numel())
+            coefficients = disc_mass.series_coefficients(y[sel], degree)
+            mu = d2.index_select(0, sel).mul_((0.5 / variance[sel])[:, None]).clamp_max_(disc_mass.SERIES_MAX_MU)
+            mass = disc_mass.isotropic_mass_series(mu, coefficients)
+            result.index_add_(0, target[sel], mass.mul_(weight[sel, None]))
+        for min_y, nodes in disc_mass.HERMITE_NODES:
+            band = remaining & (y >= min_y)
+            remaining &= ~band
+            sel = torch.nonzero(band).reshape(-1)
+            if sel.numel() == 0:
+                continue
+            distance = d2.index_select(0, sel).sqrt_()
+            mass = disc_mass.isotropic_mass_hermite(distance, variance[sel, None].sqrt(), r_iso[sel, None], nodes)
+            result.index_add_(0, target[sel], mass.mul_(weight[sel, None]))
+        if bool(remaining.any()):
+            raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
+        return int(idx.numel()) * k
 
     def _anisotropic(self, result: torch.Tensor, q_tk: torch.Tensor, means: torch.Tensor,
                      covariances: torch.Tensor, step_index: torch.Tensor, radius: torch.Tensor,

@@ -28,122 +28,184 @@ HERMITE = 1
 ANISOTROPIC = 2
 
 
-def _entries(xs, order, qy, step, mx, my, reach, kind, degree, coef, var, radius, ex, ey, s1, s2, sigmas,
-             max_mu, h_node, h_weight, h_count, weight, target, out, a_m1, a_m2, a_pair,
-             a_col):  # pragma: no cover - compiled
-    """Add every surviving isotropic entry's weighted mass to ``out`` [T N_o, K] and list the surviving
-    anisotropic entries (offsets ``a_m1``, ``a_m2`` on the minor / major axis, pair, rollout; their
-    Legendre integral runs vectorised in torch, whose erf / exp are SIMD); returns ``(isotropic
-    entries, anisotropic entries)``.
+def _list_anisotropic(xs, order, qy, step, mx, my, reach, kind, radius, ex, ey, s1, s2, sigmas, a_m1, a_m2,
+                      a_pair, a_col):  # pragma: no cover - compiled
+    """List the surviving entries of the anisotropic pairs: offsets ``a_m1``, ``a_m2`` of the mean from the
+    disc on the minor / major axis, pair, rollout (in pair order); returns their number.
 
     ``xs`` [T, K] rollout x sorted per step, ``order`` [T, K] the rollout of each sorted slot, ``qy``
-    [T, K] rollout y (unsorted); per pair g: ``step``, mean ``mx, my``, ``reach`` = r + k σ_major,
-    ``kind``, ``degree`` (series degree or Hermite table row), ``coef`` [G, D + 1] series
-    coefficients, ``var`` (isotropic variance), ``radius``, minor axis ``ex, ey`` and stds ``s1, s2``
-    (anisotropic), ``weight``, ``target`` (row of ``out``).
+    [T, K] rollout y (unsorted); per pair g (sorted by step): ``step``, mean ``mx, my``, ``reach`` =
+    r + k σ_major, ``kind``, ``radius``, minor axis ``ex, ey`` and stds ``s1, s2``.
     """
     count = 0
-    count_a = 0
-    sqrt2 = math.sqrt(2.0)
     for g in range(step.shape[0]):
+        if kind[g] != ANISOTROPIC:
+            continue
         t = step[g]
         big = reach[g]
         big2 = big * big
         cx, cy = mx[g], my[g]
         row = xs[t]
-        lo = np.searchsorted(row, cx - big)
-        hi = np.searchsorted(row, cx + big)
         r = radius[g]
-        w = weight[g]
-        tg = target[g]
-        kd = kind[g]
-        for j in range(lo, hi):
+        a1, a2 = s1[g], s2[g]
+        lim1, lim2 = r + sigmas * a1, r + sigmas * a2
+        for j in range(np.searchsorted(row, cx - big), np.searchsorted(row, cx + big)):
             k = order[t, j]
             ox = row[j] - cx
             oy = qy[t, k] - cy
-            if oy * oy >= big2:
-                continue
             d2 = ox * ox + oy * oy
             if d2 >= big2:
                 continue
+            m1 = -(ox * ex[g] + oy * ey[g])
+            m2 = -(oy * ex[g] - ox * ey[g])
+            if abs(m1) >= lim1 or abs(m2) >= lim2:
+                continue
+            if d2 > r * r:  # the half-plane bound with the variance along the offset
+                gap = math.sqrt(d2) - r
+                if gap * gap * d2 >= sigmas * sigmas * (m1 * m1 * a1 * a1 + m2 * m2 * a2 * a2):
+                    continue
+            a_m1[count] = m1
+            a_m2[count] = m2
+            a_pair[count] = g
+            a_col[count] = k
+            count += 1
+    return count
+
+
+def _accumulate(xs, order, qy, step, mx, my, reach, kind, degree, coef, var, radius, max_mu, h_node, h_weight,
+                h_count, weight, agent, a_mass, a_pair, a_col, n_a, acc, joint,
+                per_agent):  # pragma: no cover - compiled
+    """Per step: the isotropic pairs' surviving entries (series or Hermite) and the listed anisotropic
+    masses ``a_mass`` [n_a] added per (agent, rollout) into ``acc`` [N_o, K], then the joint CP
+    ``joint`` [T, K] = 1 − Π_o (1 − clamp(P^o)); ``per_agent`` [T, N_o, K] receives P^o when it has
+    T rows. Returns the isotropic entries evaluated.
+
+    ``coef`` [G, D + 1] holds P(n+1, y) / n! (plain Horner in μ: no division in the chain); ``degree``
+    the series degree or the Hermite table row; ``var`` the isotropic variance.
+    """
+    count = 0
+    sqrt2 = math.sqrt(2.0)
+    n_steps, k_total = joint.shape
+    n_agents = acc.shape[0]
+    buf_mu = np.empty(k_total)
+    buf_acc = np.empty(k_total)
+    buf_col = np.empty(k_total, dtype=np.int64)
+    g = 0
+    a = 0
+    n_pairs = step.shape[0]
+    for t in range(n_steps):
+        acc[:, :] = 0.0
+        while g < n_pairs and step[g] == t:
+            kd = kind[g]
+            if kd == ANISOTROPIC:
+                g += 1
+                continue
+            big = reach[g]
+            big2 = big * big
+            cx, cy = mx[g], my[g]
+            row = xs[t]
+            n_buf = 0
+            for j in range(np.searchsorted(row, cx - big), np.searchsorted(row, cx + big)):
+                k = order[t, j]
+                ox = row[j] - cx
+                oy = qy[t, k] - cy
+                d2 = ox * ox + oy * oy
+                if d2 < big2:
+                    buf_mu[n_buf] = d2
+                    buf_col[n_buf] = k
+                    n_buf += 1
+            count += n_buf
+            w = weight[g]
+            o = agent[g]
             if kd == SERIES:
-                mu = d2 * 0.5 / var[g]
-                if mu > max_mu:
-                    mu = max_mu
+                # Horner over the buffer term by term: independent chains (vectorised, no latency chain).
+                scale = 0.5 / var[g]
                 n = degree[g]
-                acc = coef[g, n]
+                top = coef[g, n]
+                for e in range(n_buf):
+                    mu = buf_mu[e] * scale
+                    buf_mu[e] = mu if mu < max_mu else max_mu
+                    buf_acc[e] = top
                 for m in range(n - 1, -1, -1):
-                    acc = acc * mu + coef[g, m]
-                mass = acc * math.exp(-mu)
-            elif kd == HERMITE:
+                    c = coef[g, m]
+                    for e in range(n_buf):
+                        buf_acc[e] = buf_acc[e] * buf_mu[e] + c
+                for e in range(n_buf):
+                    acc[o, buf_col[e]] += w * buf_acc[e] * math.exp(-buf_mu[e])
+            else:
+                r = radius[g]
                 s = math.sqrt(var[g])
                 inv = 1.0 / (s * sqrt2)
-                scaled = math.sqrt(d2) * inv
-                total = 0.0
                 h = degree[g]
-                for i in range(h_count[h]):
-                    v = sqrt2 * h_node[h, i] * s
-                    rest = r * r - v * v
-                    chord = math.sqrt(rest if rest > 0.0 else 0.0) * inv
-                    total += 0.5 * h_weight[h, i] * (math.erf(chord - scaled) + math.erf(chord + scaled))
-                mass = total
-            else:
-                # Mean relative to the disc on the minor / major axis.
-                m1 = -(ox * ex[g] + oy * ey[g])
-                m2 = -(oy * ex[g] - ox * ey[g])
-                a1, a2 = s1[g], s2[g]
-                if abs(m1) >= r + sigmas * a1 or abs(m2) >= r + sigmas * a2:
-                    continue
-                if d2 > r * r:  # the half-plane bound with the variance along the offset
-                    gap = math.sqrt(d2) - r
-                    if gap * gap * d2 >= sigmas * sigmas * (m1 * m1 * a1 * a1 + m2 * m2 * a2 * a2):
-                        continue
-                a_m1[count_a] = m1
-                a_m2[count_a] = m2
-                a_pair[count_a] = g
-                a_col[count_a] = k
-                count_a += 1
-                continue
-            out[tg, k] += w * mass
-            count += 1
-    return count, count_a
+                for e in range(n_buf):
+                    scaled = math.sqrt(buf_mu[e]) * inv
+                    total = 0.0
+                    for i in range(h_count[h]):
+                        v = sqrt2 * h_node[h, i] * s
+                        rest = r * r - v * v
+                        chord = math.sqrt(rest if rest > 0.0 else 0.0) * inv
+                        total += 0.5 * h_weight[h, i] * (math.erf(chord - scaled) + math.erf(chord + scaled))
+                    acc[o, buf_col[e]] += w * total
+            g += 1
+        while a < n_a and step[a_pair[a]] == t:
+            p = a_pair[a]
+            acc[agent[p], a_col[a]] += weight[p] * a_mass[a]
+            a += 1
+        for k in range(k_total):
+            survival = 1.0
+            for o in range(n_agents):
+                v = acc[o, k]
+                v = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+                survival *= 1.0 - v
+            v = 1.0 - survival
+            joint[t, k] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+        if per_agent.shape[0] == n_steps:
+            per_agent[t] = acc
+    return count
 
 
-_KERNEL: Optional[Callable[..., Tuple[int, int]]] = None
+_KERNELS: Optional[Tuple[Callable[..., int], Callable[..., int]]] = None
 
 
-def _jit(cache: bool) -> Callable[..., Tuple[int, int]]:
-    return numba.njit(cache=cache, nogil=True, fastmath=False)(_entries)
+def _jit(cache: bool) -> Tuple[Callable[..., int], Callable[..., int]]:
+    jit = numba.njit(cache=cache, nogil=True, fastmath=False)
+    return jit(_list_anisotropic), jit(_accumulate)
 
 
-def _warm_up(kernel: Callable[..., Tuple[int, int]]) -> None:
-    """One call on tiny inputs of the production types, every kind once (compiles, or loads the cache)."""
+def _warm_up(kernels: Tuple[Callable[..., int], Callable[..., int]]) -> None:
+    """One call of each on tiny inputs of the production types, every kind once (compiles, or loads the cache)."""
+    listing, accumulate = kernels
     xs = np.zeros((1, 1))
     order = np.zeros((1, 1), dtype=np.int64)
     g = 3
     f = np.full(g, 0.1)
     i = np.zeros(g, dtype=np.int64)
     kind = np.array([SERIES, HERMITE, ANISOTROPIC], dtype=np.int64)
-    degree = np.array([2, 0, 0], dtype=np.int64)
-    nodes = np.zeros((1, 4))
-    out = np.zeros((1, 1))
     buf = np.zeros(g)
-    kernel(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, degree, np.full((g, 3), 0.5), f.copy(),
-           np.full(g, 0.5), np.ones(g), np.zeros(g), f.copy(), f.copy(), 6.0, 85.0, nodes, nodes.copy(),
-           np.array([4], dtype=np.int64), np.ones(g), i.copy(), out, buf, buf.copy(), i.copy(), i.copy())
+    n_a = listing(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, np.full(g, 0.5), np.ones(g),
+                  np.zeros(g), f.copy(), f.copy(), 6.0, buf, buf.copy(), i.copy(), i.copy())
+    nodes = np.zeros((1, 4))
+    accumulate(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, np.array([2, 0, 0], dtype=np.int64),
+               np.full((g, 3), 0.5), f.copy(), np.full(g, 0.5), 85.0, nodes, nodes.copy(),
+               np.array([4], dtype=np.int64), np.ones(g), i.copy(), buf.copy(), i.copy(), i.copy(), n_a,
+               np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1, 1)))
+    accumulate(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, np.array([2, 0, 0], dtype=np.int64),
+               np.full((g, 3), 0.5), f.copy(), np.full(g, 0.5), 85.0, nodes, nodes.copy(),
+               np.array([4], dtype=np.int64), np.ones(g), i.copy(), buf.copy(), i.copy(), i.copy(), n_a,
+               np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((0, 0, 0)))
 
 
-def compile_kernel() -> Callable[..., Tuple[int, int]]:
-    """The jitted kernel, compiled (or loaded from the cache) and warmed up once per process.
-
-    Raises ``ImportError`` / numba errors when numba cannot compile here (the caller falls back to torch)."""
-    global _KERNEL
-    if _KERNEL is None:
+def compile_kernel() -> Tuple[Callable[..., int], Callable[..., int]]:
+    """``(list_anisotropic, accumulate)`` jitted, compiled (or loaded from the cache) and warmed up once per
+    process. Raises ``ImportError`` / numba errors when numba cannot compile here (the caller falls back to
+    torch)."""
+    global _KERNELS
+    if _KERNELS is None:
         try:
-            kernel = _jit(cache=True)
-            _warm_up(kernel)
+            kernels = _jit(cache=True)
+            _warm_up(kernels)
         except (RuntimeError, OSError):
-            kernel = _jit(cache=False)
-            _warm_up(kernel)
-        _KERNEL = kernel
-    return _KERNEL
+            kernels = _jit(cache=False)
+            _warm_up(kernels)
+        _KERNELS = kernels
+    return _KERNELS
