@@ -80,7 +80,7 @@ def test_solver_failure_brakes_with_the_reason():
     def broken(**kwargs):
         raise RuntimeError("injected")
 
-    planner._solver = broken
+    planner._solver = planner._solver_warm = broken
     result = planner.plan(state, None, 0.0)
     assert result.status == STATUS_BRAKING and "solver raised RuntimeError: injected" in result.diagnostics.reason
     np.testing.assert_allclose(result.command, planner.brake_command(state))

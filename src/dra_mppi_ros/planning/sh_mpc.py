@@ -21,7 +21,8 @@ One :meth:`ShMpcPlanner.plan` per control period:
    heading error, yaw rate and accelerations. Per step one slack ``s_k >= 0`` relaxes all collision and
    wall half-spaces with an exact L1 (+ L2) penalty, so an infeasible step is relaxed rather than failed.
    Built once with CasADi (all data are parameters), solved by IPOPT with bounded iterations and wall time,
-   warm-started from the shifted previous solution (the primal iterate).
+   warm-started from the shifted previous solution (primal iterate and multipliers, barrier parameter started
+   at 1e-4; a cold start after a fallback or reset).
 5. **Fallback.** When IPOPT fails (or raises, or returns non-finite values), the robot brakes and the reason
    names the solver status; an iterate stopped by the iteration / time limit is used only when it is feasible
    (``accept_inexact``). Solver status, iterations, slack used and fallback are in the reason and in
@@ -140,6 +141,10 @@ class ShMpcPlanner(BaselinePlanner):
                       "mu_init": 1e-2, "sb": "yes"},
         }
         self._solver = ca.nlpsol("sh_mpc", "ipopt", {"x": z, "p": P, "f": cost, "g": g}, opts)
+        # warm start: the shifted primal and multipliers, interior-point barrier started small
+        wopts = {"print_time": False, "error_on_fail": False, "ipopt": dict(opts["ipopt"], warm_start_init_point="yes",
+                 warm_start_bound_push=1e-6, warm_start_mult_bound_push=1e-6, mu_init=1e-4)}
+        self._solver_warm = ca.nlpsol("sh_mpc_warm", "ipopt", {"x": z, "p": P, "f": cost, "g": g}, wopts)
         self._g = ca.Function("g", [z, P], [g])
         inf = np.inf
         lbx_u = np.tile([lim.a_min, -lim.alpha_max], T)
@@ -177,8 +182,12 @@ class ShMpcPlanner(BaselinePlanner):
         extra: Dict[str, Any] = dict(scenarios=self.sh["scenarios"], removed=self.removed,
                                      removal_bound=self.removal_bound, constraints=info["active"], fallback=False)
         try:
-            sol = self._solver(x0=z0, p=params, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg)
-            stats = self._solver.stats()
+            kwargs = {}
+            if guess.get("lam_x") is not None:
+                kwargs = {"lam_x0": guess["lam_x"], "lam_g0": guess["lam_g"]}
+            solver = self._solver_warm if kwargs else self._solver
+            sol = solver(x0=z0, p=params, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg, **kwargs)
+            stats = solver.stats()
             status, iters = str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1))
             z = np.asarray(sol["x"], dtype=float).ravel()
             violation = self._violation(z, params)
@@ -194,7 +203,11 @@ class ShMpcPlanner(BaselinePlanner):
         U = z[:2 * T].reshape(T, 2)
         X = z[2 * T:7 * T].reshape(T, 5)
         slack = z[7 * T:]
-        self._warm = {"U": U, "X": X}
+        lx = np.asarray(sol["lam_x"], dtype=float).ravel()
+        lg = np.asarray(sol["lam_g"], dtype=float).ravel()
+        lam_x = np.concatenate([_shift(lx[:2 * T], T), _shift(lx[2 * T:7 * T], T), _shift(lx[7 * T:], T)])
+        lam_g = np.concatenate([_shift(lg[:self._n_dyn], T), _shift(lg[self._n_dyn:], T)])
+        self._warm = {"U": U, "X": X, "lam_x": lam_x, "lam_g": lam_g}
         states = self.rollout(state, U)
         slack_max = float(slack.max())
         extra.update(slack=slack_max)
@@ -239,7 +252,7 @@ class ShMpcPlanner(BaselinePlanner):
             w = self._warm
             U = np.concatenate([w["U"][1:], w["U"][-1:]])
             X = np.concatenate([w["X"][1:], w["X"][-1:]])
-            return {"U": U, "X": X}
+            return {"U": U, "X": X, "lam_x": w.get("lam_x"), "lam_g": w.get("lam_g")}
         lim = self.model.limits
         controls = np.zeros((T, 2))
         v = x0[3]
@@ -372,6 +385,12 @@ class ShMpcPlanner(BaselinePlanner):
         tight = np.where(found, tight, np.inf)
         C = n * m_modes
         return (normals.reshape(C, T, 2).transpose(1, 0, 2), offsets.reshape(C, T).T, tight.reshape(C, T).T)
+
+
+def _shift(values: np.ndarray, steps: int) -> np.ndarray:
+    """Per-step blocks of ``values`` moved one step earlier, the last repeated."""
+    blocks = values.reshape(steps, -1)
+    return np.concatenate([blocks[1:], blocks[-1:]]).ravel()
 
 
 def _solver_keys(sh: Dict[str, Any]):
