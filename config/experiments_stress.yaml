@@ -1,0 +1,27 @@
+# The stress suite and the open-space scenarios of issue 12, beside the paper's four (config/experiments.yaml):
+#   scripts/run_paper_experiments --config config/experiments_stress.yaml [--runs 100]
+#   make experiments ARGS="--config config/experiments_stress.yaml"
+# Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.evaluation.experiments). 30 runs per cell keep it at ~20 min on 2
+# idle cores (10 scenarios x 2 planners x 30 runs, ~3.5 s per run); pass --runs 100 for the issue's targets.
+# Seeds 5000 + i: not used by any tuning sweep (docs/results/sweep.md tunes on seeds 1000 + i).
+runs: 30                     # runs per scenario x planner (--runs 100 for the targets' cells)
+seed: 5000                   # base seed, run i uses seed + i (unseen by tuning)
+jobs: 2                      # parallel run processes (0: one per CPU)
+planners: [dra_mppi, vanilla_mppi]
+scenarios:
+  - scenarios/stress_headon_12.yaml       # 12 pedestrians, all oncoming
+  - scenarios/stress_dense_16.yaml
+  - scenarios/stress_dense_20.yaml
+  - scenarios/stress_fast_12.yaml         # 1.6 m/s mean preferred speed
+  - scenarios/stress_oblivious_12.yaml    # simulator.robot_force_factor 0: pedestrians ignore the robot
+  - scenarios/stress_narrow_8.yaml        # 4 m corridor
+  - scenarios/stress_multimodal_12.yaml   # Markov-chain walkers, mixture predictions
+  - scenarios/open_circle_crossing_5.yaml       # open space, CrowdNav circle crossing
+  - scenarios/open_circle_crossing_15.yaml
+  - scenarios/open_parallel_traffic_10.yaml     # open space, parallel traffic
+planner_config: null         # planner YAML; null: config/planner.yaml (planner_paper.yaml: the paper configuration)
+out: results/bags_stress     # bags: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)
+results: docs/results/stress/RESULTS_stress.md  # the stress report (RESULTS.md stays the paper's)
+plots: docs/results/stress   # box plots and CSV tables referenced from the stress report
+seconds_per_run: 4.0         # one run's wall time in one process, for the first estimate
+clear_margin: 10.0           # "clearly higher" success rate in the report's checks: at least this many points
