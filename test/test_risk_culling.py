@@ -1,0 +1,137 @@
+"""``exact``'s culling: skipped (rollout, step, mode) entries change no CP by more than 1e-9."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from dra_mppi_ros.risk import make_estimator
+from dra_mppi_ros.risk.exact import CULL_TOLERANCE, cull_sigmas, normal_tail
+from dra_mppi_ros.risk.inputs import prepare_inputs
+from dra_mppi_ros.risk.scenes import crowd_scene
+
+CPU = torch.device("cpu")
+
+
+def estimators(dtype=torch.float64):
+    """Culled (compiled path where numba is there), culled torch path, and the unculled reference."""
+    culled = make_estimator("exact", dtype=dtype)
+    torch_path = make_estimator("exact", dtype=dtype)
+    torch_path._kernel = None
+    reference = make_estimator("exact", dtype=dtype, cull=False)
+    return culled, torch_path, reference
+
+
+def rotation(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+@pytest.mark.parametrize("agents", [1, 2, 12, 48, 96, 500])
+def test_cull_sigmas_is_the_smallest_k_meeting_the_tolerance(agents):
+    k = cull_sigmas(agents)
+    assert agents * normal_tail(k) <= CULL_TOLERANCE
+    assert agents * normal_tail(k - 1e-6) > CULL_TOLERANCE * (1 - 1e-6)
+
+
+@pytest.mark.parametrize("modes,anisotropic", [(1, False), (1, True), (4, True), (4, False)])
+def test_culled_equals_unculled_on_random_crowds(modes, anisotropic):
+    rng = np.random.default_rng(11 + modes + 10 * anisotropic)
+    culled, torch_path, reference = estimators()
+    for _ in range(2):
+        scene = crowd_scene(rng, agents=int(rng.integers(4, 12)), modes=modes, anisotropic=anisotropic, rollouts=50,
+                            horizon=10)
+        inputs = prepare_inputs(*scene.arrays, CPU, torch.float64)
+        expected_agents = reference.agent_probabilities(inputs)
+        expected = reference(*scene.arrays)
+        for est in (culled, torch_path):
+            assert (est.agent_probabilities(inputs) - expected_agents).abs().max() < 1e-9
+            got = est(*scene.arrays)
+            assert (got - expected).abs().max() < CULL_TOLERANCE
+            assert est.stats["evaluated"] < est.stats["candidates"]
+
+
+def test_culled_float32_matches_within_rounding():
+    rng = np.random.default_rng(5)
+    culled, torch_path, reference = estimators(torch.float32)
+    scene = crowd_scene(rng, agents=6, modes=4, anisotropic=True, rollouts=50, horizon=10)
+    expected = reference(*scene.arrays)
+    for est in (culled, torch_path):
+        got = est(*scene.arrays)
+        assert got.dtype == torch.float32
+        assert (got - expected).abs().max() < 2e-6
+
+
+def _ring(radius: float, offset: float, count: int = 64) -> np.ndarray:
+    angle = np.linspace(0.0, 2 * math.pi, count, endpoint=False)
+    return offset * np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+
+
+@pytest.mark.parametrize("std1,std2,angle", [(0.2, 0.2, 0.0), (0.05, 0.05, 0.0), (0.1, 0.5, 0.4),
+                                             (0.03, 0.24, 1.2), (0.6, 0.9, 2.0)])
+def test_entries_right_at_the_bound(std1, std2, angle):
+    """Discs at r + k σ_major ± 1e-6 around one mode (plus a second, far agent so that N_o = 2): every entry
+    culled or not agrees with the reference, and the reference mass at the bound is below Φ̄(k)."""
+    r = 0.6
+    n_o = 2
+    k = cull_sigmas(n_o)
+    cov = rotation(angle) @ np.diag([std1**2, std2**2]) @ rotation(angle).T
+    centre = np.array([2.0, -1.0])
+    bound = r + k * std2
+    points = []
+    for offset in (bound - 1e-6, bound, bound + 1e-6, r + k * std1, r + k * std1 + 1e-6):
+        points.append(centre + _ring(r, offset))
+    # Along the principal axes exactly, at the per-axis bounds.
+    minor = rotation(angle) @ np.array([1.0, 0.0])
+    major = rotation(angle) @ np.array([0.0, 1.0])
+    for axis, std in ((minor, std1), (major, std2)):
+        for delta in (-1e-6, 0.0, 1e-6):
+            points.append(centre + np.outer([1.0, -1.0], axis) * (r + k * std + delta))
+    positions = np.concatenate(points)[:, None, :]
+    means = np.zeros((n_o, 1, 1, 2))
+    means[0, 0, 0] = centre
+    means[1, 0, 0] = centre + [50.0, 0.0]
+    covs = np.broadcast_to(cov, (n_o, 1, 1, 2, 2)).copy()
+    weights = np.ones((n_o, 1))
+    culled, torch_path, reference = estimators()
+    expected = reference(positions, means, covs, weights, r)
+    assert float(expected.max()) < 1.0  # some entries are inside the reach, some beyond
+    for est in (culled, torch_path):
+        got = est(positions, means, covs, weights, r)
+        assert (got - expected).abs().max() < CULL_TOLERANCE
+    # Beyond the reach of the major axis the mass is below the bound (the proof's claim).
+    d = np.linalg.norm(positions[:, 0] - centre, axis=1)
+    beyond = d >= bound
+    assert float(expected[torch.from_numpy(beyond), 0].max()) <= normal_tail(k) * (1 + 1e-6)
+
+
+def test_compiled_path_is_deterministic():
+    rng = np.random.default_rng(9)
+    scene = crowd_scene(rng, agents=16, modes=4, anisotropic=True, rollouts=200)
+    est = make_estimator("exact")
+    first = est(*scene.arrays)
+    again = make_estimator("exact")(*scene.arrays)
+    assert torch.equal(first, est(*scene.arrays))
+    assert torch.equal(first, again)
+
+
+def test_mixture_with_sharp_and_wide_modes():
+    """Hermite (sharp isotropic), series and anisotropic modes of one agent, rollouts grazing each reach."""
+    rng = np.random.default_rng(2)
+    steps = 6
+    means = np.zeros((3, 3, steps, 2))
+    covs = np.zeros((3, 3, steps, 2, 2))
+    for o in range(3):
+        for m, (s1, s2) in enumerate(((0.02, 0.02), (0.3, 0.3), (0.1, 0.7))):
+            means[o, m] = rng.uniform(-2, 2, 2) + np.linspace(0, 1, steps)[:, None]
+            rot = rotation(rng.uniform(0, math.pi))
+            covs[o, m] = rot @ np.diag([s1**2, s2**2]) @ rot.T
+    weights = np.array([[0.5, 0.3, 0.2], [0.2, 0.0, 0.8], [1.0, 0.0, 0.0]])
+    positions = rng.uniform(-4, 4, (300, steps, 2))
+    culled, torch_path, reference = estimators()
+    expected = reference(positions, means, covs, weights, 0.55)
+    for est in (culled, torch_path):
+        assert (est(positions, means, covs, weights, 0.55) - expected).abs().max() < CULL_TOLERANCE
