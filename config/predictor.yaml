@@ -12,6 +12,7 @@ calibration:                       # uncertainty: calibrated (dra_mppi_ros.predi
   interaction_distance: 1.5        # m: agents with a neighbour this close are calibrated apart; 0: one context
   max_gap: 0.5                     # s: longest track gap interpolated over to check a forecast
   max_residual_speed: 2.5          # m/s: residuals beyond this x elapsed + 0.5 m are tracking errors (dropped)
+  add_noise_model: true            # add the paper's Sigma_i: the jitter the tracked positions (residuals' reference) smooth out
   min_speed: 0.2                   # m/s: slower agents' residuals in the world frame, not the heading frame
 include_tracker_covariance: false  # add position cov + (i+1)^2 dt^2 velocity cov from the tracker
 markov_chain:

@@ -57,13 +57,25 @@ def coverage(predictor, positions, velocities, start, steps=(0, 4, 9)):
 
 
 def test_without_history_the_calibrated_model_is_the_paper_model():
+    """Before any forecast was checked the learnt part is its prior, the paper's model; the paper's noise model
+    is added once more for the jitter tracked data cannot show (add_noise_model), and the tracker's position
+    covariance."""
+    agents = snapshot(1.0, np.array([[0.0, 0.0], [3.0, 1.0]]), np.array([[1.2, 0.1], [-0.5, 0.0]]))
+    tracked = AgentSnapshot(stamp=1.0, agents=[AgentState(0, np.zeros(2), np.ones(2), position_covariance=np.diag(
+        [0.01, 0.02]), velocity_covariance=np.eye(2) * 0.1)])
     for name in ("constant_velocity", "markov_chain"):
         paper = make_predictor({"name": name, "uncertainty": "paper"})
+        alone = make_predictor({"name": name, "uncertainty": "calibrated", "calibration": {"add_noise_model": False}})
         calibrated = make_predictor({"name": name, "uncertainty": "calibrated"})
-        agents = snapshot(1.0, np.array([[0.0, 0.0], [3.0, 1.0]]), np.array([[1.2, 0.1], [-0.5, 0.0]]))
-        a, b = paper.predict(agents), calibrated.predict(agents)
-        np.testing.assert_allclose(a.covariances, b.covariances, atol=1e-12)
-        np.testing.assert_array_equal(a.means, b.means)
+        a, b, c = paper.predict(agents), alone.predict(agents), calibrated.predict(agents)
+        np.testing.assert_allclose(b.covariances, a.covariances, atol=1e-12)
+        added = np.broadcast_to(paper.motion_covariances, a.covariances.shape)  # in every mode of every agent
+        np.testing.assert_allclose(c.covariances - a.covariances, added, atol=1e-12)
+        np.testing.assert_array_equal(a.means, c.means)
+        with_tracker = make_predictor({"name": name, "uncertainty": "calibrated"}).predict(tracked)
+        expected = 2 * paper.motion_covariances + np.diag([0.01, 0.02])
+        np.testing.assert_allclose(with_tracker.covariances[0, np.argmax(with_tracker.weights[0])], expected,
+                                   atol=1e-12)
     np.testing.assert_allclose(make_predictor().motion_covariances, motion_noise_covariances(20, 0.2, 0.3))
     with pytest.raises(ConfigError, match="uncertainty"):
         make_predictor({"uncertainty": "wide"})
@@ -80,7 +92,9 @@ def test_calibrated_forecasts_cover_what_the_paper_model_misses(name):
     positions, velocities = walkers(rng, 10, 300, 0.25)
     config = {"name": name, "markov_chain": {"infer_state_from_heading": False, "switch_probability": 0.0}}
     paper = coverage(make_predictor(dict(config, uncertainty="paper")), positions, velocities, 150)
-    calibrated = coverage(make_predictor(dict(config, uncertainty="calibrated")), positions, velocities, 150)
+    # the snapshots are the true positions: no jitter hidden by a tracker, so the learnt part alone is tested
+    learnt = dict(config, uncertainty="calibrated", calibration={"add_noise_model": False})
+    calibrated = coverage(make_predictor(learnt), positions, velocities, 150)
     assert paper[4] < 0.8 and paper[9] < 0.7
     for k in (0, 4, 9):
         assert 0.90 <= calibrated[k] <= 0.985, (k, calibrated)
@@ -90,7 +104,7 @@ def test_heading_frame_and_interaction_context():
     """Errors only along the walking direction (+y) give a covariance long in y; agents walking side by side
     (0.8 m apart, 'close') with larger errors get wider forecasts than lone ones."""
     rng = np.random.default_rng(5)
-    predictor = make_predictor({"uncertainty": "calibrated"})
+    predictor = make_predictor({"uncertainty": "calibrated", "calibration": {"add_noise_model": False}})
     lone_pos, lone_vel = walkers(rng, 6, 200, 0.3, 0.02, heading=(0.0, 1.0), spacing=5.0)
     pair_pos, pair_vel = walkers(rng, 3, 200, 0.6, 0.02, heading=(0.0, 1.0), spacing=5.0)
     close_pos = np.concatenate([pair_pos, pair_pos + np.array([0.8, 0.0])], axis=1) + np.array([100.0, 0.0])

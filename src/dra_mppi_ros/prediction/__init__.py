@@ -8,12 +8,24 @@ Usage::
 
 Predictors: ``constant_velocity`` (one Gaussian per agent) and ``markov_chain`` (the paper's
 horizontal/diagonal chain, one mode per block of switching times).
+
+Uncertainty (``uncertainty``): ``paper``, the paper's noise model ``(i + 1) dt^2 s^2 I``, or ``calibrated``,
+per-step covariances learnt online from the predictor's own forecast errors (:mod:`.calibration`; the paper's
+model is its prior). A calibrated predictor keeps state between ``predict`` calls: one instance per stream of
+snapshots.
 """
 
 from __future__ import annotations
 
 from dra_mppi_ros.prediction.base import AgentArrays, Predictor
-from dra_mppi_ros.prediction.config import MARKOV_CHAIN_SCHEMA, PREDICTOR_NAMES, PREDICTOR_SCHEMA
+from dra_mppi_ros.prediction.calibration import ResidualCalibrator
+from dra_mppi_ros.prediction.config import (
+    CALIBRATION_SCHEMA,
+    MARKOV_CHAIN_SCHEMA,
+    PREDICTOR_NAMES,
+    PREDICTOR_SCHEMA,
+    UNCERTAINTY_MODELS,
+)
 from dra_mppi_ros.prediction.constant_velocity import ConstantVelocityPredictor
 from dra_mppi_ros.prediction.markov_chain import (
     MarkovChainPredictor,
@@ -26,6 +38,7 @@ from dra_mppi_ros.prediction.registry import PREDICTORS, make_predictor, predict
 
 __all__ = [
     "AgentArrays",
+    "CALIBRATION_SCHEMA",
     "ConstantVelocityPredictor",
     "MARKOV_CHAIN_SCHEMA",
     "MarkovChainPredictor",
@@ -33,6 +46,8 @@ __all__ = [
     "PREDICTOR_NAMES",
     "PREDICTOR_SCHEMA",
     "Predictor",
+    "ResidualCalibrator",
+    "UNCERTAINTY_MODELS",
     "direction_vectors",
     "first_switch_probabilities",
     "make_predictor",

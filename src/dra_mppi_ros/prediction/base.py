@@ -108,10 +108,18 @@ class Predictor(abc.ABC):
         )
 
     def base_covariances(self, agents: AgentArrays) -> np.ndarray:
-        """Motion covariances [N, T, 2, 2] (the paper's noise model, or the calibrated ones in each agent's heading
-        frame), plus the tracker's when configured."""
+        """Motion covariances [N, T, 2, 2]: the paper's noise model, plus the tracker's uncertainty when configured
+        (``include_tracker_covariance``); or the calibrated ones in each agent's heading frame plus the tracker's
+        position covariance (the velocity's error is in the calibrated residuals already) and, with
+        ``calibration.add_noise_model``, the paper's noise model."""
         if self.calibrator is not None:
-            covariances = self.calibrator.covariances(agents.positions, agents.velocities)
+            # the residuals are measured against the tracker's estimates; the true position differs from those by
+            # the tracker's error, whose covariance the tracker reports (zero for ground truth)
+            covariances = self.calibrator.covariances(agents.positions, agents.velocities) \
+                + agents.position_covariances[:, None]
+            if self.config["calibration"]["add_noise_model"]:  # the jitter the tracked positions smooth out
+                covariances = covariances + self.motion_covariances[None]
+            return np.array(covariances)
         else:
             covariances = np.broadcast_to(self.motion_covariances, (len(agents), self.horizon, 2, 2))
         if self.include_tracker_covariance:

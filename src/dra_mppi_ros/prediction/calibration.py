@@ -25,13 +25,24 @@ Gaussian shape and only its covariance is learnt:
    swap), not motion, and are dropped.
 2. **Covariance.** Per step, the second moment ``S_k`` (about zero: a bias widens the region) of the last
    ``window`` residuals, shrunk towards a prior with ``prior_weight`` pseudo-residuals:
-   ``S_k = (n0 P_k + sum r r^T) / (n0 + n)``. The prior ``P_k`` is the paper's model (``noise_std``), so a new
-   predictor starts as the paper's and moves to the data within seconds (12 pedestrians give 60 residuals per
-   step per second).
+   ``S_k = (n0 P_k + sum r r^T) / (n0 + n)``. Before any data the prior ``P_k`` is the paper's model
+   (``noise_std``), so a new predictor starts as the paper's. As soon as two steps have ``min_samples``
+   residuals, ``P_k`` is the error growth fitted to the steps that have data, per heading-frame axis
+   ``alpha t + beta t^2`` (``t = (k + 1) dt``: a random walk plus a velocity error, the error model of a
+   constant-velocity forecast, both terms >= 0): the far steps, checked only ``(k + 1) dt`` after their
+   forecast, borrow the shape learnt at the near ones instead of the paper's.
+   The residuals are taken against tracked, not true, positions, and a tracker smooths the white jitter of the
+   motion out of them (a Kalman filter's estimate follows its own constant-velocity prediction): with the
+   learnt covariance alone the 95 % region held 64 % of the true positions one step ahead (12-pedestrian
+   corridor, tuning seeds 7000-7003), with the tracker's reported position covariance added 72 %. So the
+   predictor adds both the tracker's position covariance and (``add_noise_model``, default on) the paper's
+   noise model ``(i + 1) dt^2 s^2 I`` -- the motion noise that tracked data cannot show; it matters at the first
+   steps only, where the learnt part is small.
 3. **Conformal scale.** With ``n >= min_samples`` residuals, ``S_k`` is scaled by ``c_k = q / chi2_2(a)`` where
    ``q`` is the finite-sample conformal quantile (rank ``ceil((n + 1) a)``) of the residuals' squared Mahalanobis
    distances under ``S_k`` and ``a = coverage``: the level-``a`` ellipse then holds a fraction ``a`` of the recent
-   residuals (split conformal on a sliding window; heavy tails give ``c_k > 1``). ``c_k`` is shrunk like ``S_k``.
+   residuals (split conformal on a sliding window; heavy tails give ``c_k > 1``). ``c_k`` is shrunk like ``S_k``,
+   towards the count-weighted mean scale of the steps that have data.
 4. **Interaction context** (Mondrian conformal prediction: calibrated per category, Vovk et al. 2005).
    Pedestrians close to another pedestrian deviate more (social forces act within 1-2 m, Helbing & Molnar
    1995): with ``interaction_distance > 0`` each forecast is labelled *close* or *free* by its agent's nearest
@@ -276,9 +287,11 @@ class ResidualCalibrator:
         self._count = np.minimum(self._count + added, self.window)
         self._dirty = True
 
-    def _estimate(self, residuals: np.ndarray, valid: np.ndarray, prior: np.ndarray):
+    def _estimate(self, residuals: np.ndarray, valid: np.ndarray, prior: np.ndarray,
+                  prior_scale: Optional[np.ndarray] = None):
         """Covariances [T, 2, 2] and scales [T] from ``residuals`` [T, W, 2] where ``valid`` [T, W], shrunk
-        towards ``prior`` [T, 2, 2] (module docstring, steps 2 and 3)."""
+        towards ``prior`` [T, 2, 2] and ``prior_scale`` [T] (default 1) (module docstring, steps 2 and 3)."""
+        prior_scale = np.ones(self.horizon) if prior_scale is None else prior_scale
         count = np.count_nonzero(valid, axis=1)
         x = np.where(valid, residuals[..., 0], 0.0)
         y = np.where(valid, residuals[..., 1], 0.0)
@@ -295,21 +308,55 @@ class ResidualCalibrator:
         rank = np.clip(np.ceil((n + 1) * self.coverage).astype(np.int64), 1, np.maximum(count, 1))
         empirical = np.take_along_axis(d2, (rank - 1)[:, None], axis=1)[:, 0] / self._chi2
         enough = count >= self.min_samples
-        scale = np.where(enough, (self.prior_weight + n * np.where(enough, empirical, 1.0))
-                         / (self.prior_weight + n), 1.0)
+        scale = np.where(enough, (self.prior_weight * prior_scale + n * np.where(enough, empirical, 1.0))
+                         / (self.prior_weight + n), prior_scale)
         return second, scale
+
+    def _growth_prior(self, residuals: np.ndarray, valid: np.ndarray) -> Optional[np.ndarray]:
+        """The prior fitted to the steps that have data (module docstring, step 2): per heading-frame axis the
+        variance ``alpha t + beta t^2`` (``t = (k + 1) dt``; random-walk and velocity-error terms, both >= 0),
+        weighted least squares on ``variance / t`` over the steps with ``min_samples`` residuals or more; None
+        with fewer than two such steps."""
+        count = np.count_nonzero(valid, axis=1).astype(float)
+        enough = count >= self.min_samples
+        if np.count_nonzero(enough) < 2:
+            return None
+        t = (np.arange(self.horizon) + 1.0) * self.dt
+        prior = np.zeros((self.horizon, 2, 2))
+        for axis in range(2):
+            r = np.where(valid, residuals[..., axis], 0.0)
+            variance = np.sum(r * r, axis=1) / np.maximum(count, 1.0)
+            y, x, w = variance[enough] / t[enough], t[enough], count[enough]
+            sw, sx, sy = np.sum(w), np.sum(w * x), np.sum(w * y)
+            sxx, sxy = np.sum(w * x * x), np.sum(w * x * y)
+            denominator = sw * sxx - sx * sx
+            beta = (sw * sxy - sx * sy) / denominator if denominator > 0 else 0.0
+            alpha = (sy - beta * sx) / sw
+            if beta < 0:  # no velocity-error term: a pure random walk
+                alpha, beta = sy / sw, 0.0
+            if alpha < 0:  # no random-walk term
+                alpha, beta = 0.0, max(0.0, sxy / sxx)
+            prior[:, axis, axis] = alpha * t + beta * t * t
+        return np.maximum(prior, self.prior * 1e-6)
 
     def _refresh(self) -> None:
         if not self._dirty:
             return
         # a context's valid residuals are the first count of its ring (it wraps only when full)
         valid = np.arange(self.window)[None, None, :] < self._count[:, :, None]  # [C, T, W]
+        pooled = np.concatenate(list(self._residuals), axis=1)  # [T, C * W, 2]
+        pooled_valid = np.concatenate(list(valid), axis=1)
+        prior = self._growth_prior(pooled, pooled_valid)
+        prior = self.prior if prior is None else prior
+        second, scale = self._estimate(pooled, pooled_valid, prior)
+        count = np.count_nonzero(pooled_valid, axis=1)
+        enough = count >= self.min_samples
+        if np.any(enough):  # steps without data take the scale of those with data
+            typical = float(np.sum(count[enough] * scale[enough]) / np.sum(count[enough]))
+            second, scale = self._estimate(pooled, pooled_valid, prior, np.full(self.horizon, typical))
         if self.contexts == 1:
-            second, scale = self._estimate(self._residuals[0], valid[0], self.prior)
             self._covariances[0], self._scales[0] = scale[:, None, None] * second, scale
         else:
-            pooled = np.concatenate(list(self._residuals), axis=1)  # [T, C * W, 2]
-            second, scale = self._estimate(pooled, np.concatenate(list(valid), axis=1), self.prior)
             pooled_cov = scale[:, None, None] * second
             for c in range(self.contexts):
                 second, scale = self._estimate(self._residuals[c], valid[c], pooled_cov)

@@ -55,6 +55,10 @@ CALIBRATION_SCHEMA = Schema(
             "float", 2.5, "m/s: residuals beyond this x elapsed + 0.5 m are tracking errors and dropped",
             minimum=0.0,
         ),
+        "add_noise_model": Field(
+            "bool", True, "add the paper's noise model (noise_std) to the calibrated covariances: the white "
+            "jitter of the motion that the tracked positions, against which residuals are taken, smooth out",
+        ),
         "min_speed": Field(
             "float", 0.2, "m/s: slower agents' residuals are taken in the world frame, not the heading frame",
             minimum=0.0,

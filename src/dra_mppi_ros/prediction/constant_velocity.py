@@ -1,6 +1,7 @@
 """Constant-velocity unimodal Gaussian predictor (paper: Pedestrians with Gaussian noise).
 
-Mean ``p + v (i + 1) dt``; covariance ``(i + 1) dt² Σ_w`` (+ the tracker's uncertainty when configured).
+Mean ``p + v (i + 1) dt``; covariance ``(i + 1) dt² Σ_w`` (+ the tracker's uncertainty when configured), or with
+``uncertainty: calibrated`` the per-step covariances learnt from the forecast errors (:mod:`.calibration`).
 """
 
 from __future__ import annotations

@@ -21,7 +21,9 @@ within the horizon". The weight of a mode is the chain's probability of its bloc
 0.119, 0.105, 0.092, 0.684). Each mode is the Gaussian with the block's exact first two moments: the
 mean uses the expected ``n_i`` within the block and the covariance adds the spread of the switching
 time, ``(v dt)² Var[n_i | block] (d - h)(d - h)ᵀ``, to the noise model's ``(i + 1) dt² Σ_w`` (and the
-tracker's uncertainty when configured). So no mass of the chain is left out, and a block's mixture
+tracker's uncertainty when configured; with ``uncertainty: calibrated`` the noise term is the calibrated
+per-step covariance, learnt from the residuals to the nearest mode, :mod:`.calibration`). So no mass of the
+chain is left out, and a block's mixture
 of switch times is covered by its mode instead of being collapsed on the block's first step.
 
 Option ``infer_state_from_heading`` (default on): a pedestrian whose velocity points closer to the
