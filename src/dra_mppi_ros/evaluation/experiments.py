@@ -365,7 +365,16 @@ def write_report(
         "over all runs.",
         "- SR: runs that reached the goal within the timeout without any collision (centre distance below "
         "r_robot + r_ped at a simulator step), in %.",
-        "- Runtime: `PlannerStatus.compute_time`, pooled over all planner steps of all runs.",
+        "- Runtime: `PlannerStatus.compute_time`, pooled over all planner steps of all runs; the statistics "
+        "table gives its p50 / p99 / max (closed-loop latency).",
+        "- SR interval: 95 % Wilson score interval; Fisher p: two-sided Fisher exact test of a planner's SR "
+        "against the first planner of the same scenario (`dra_mppi_ros.evaluation.statistics`).",
+        "- Task duration median: of the runs that reached the goal, beside their mean (std).",
+        "- Colliding steps / expected: control steps at which the robot's actual next position overlapped a "
+        "pedestrian, and the sum over all control steps of the a-posteriori CP (what the forecasts expected).",
+        "- Coverage: fraction of the ground-truth positions inside the forecasts' 50 / 90 / 95 % highest-density "
+        "regions at horizon steps 1, 5, 10, 20, forecast agents matched to pedestrians at the forecast's stamp "
+        "(`dra_mppi_ros.evaluation.calibration`).",
         "- Details: see `dra_mppi_ros.evaluation.metrics` and `dra_mppi_ros.evaluation.aggregate`.",
         "",
     ]
