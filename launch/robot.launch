@@ -23,7 +23,7 @@
   <arg name="cmd_vel" default="cmd_vel" doc="where the velocity set-point goes"/>
   <arg name="reference_topic" default="reference_path" doc="nav_msgs/Path replacing the configured path"/>
   <arg name="frame_id" default="odom" doc="planning frame of odometry, detections and path"/>
-  <arg name="planner" default="dra_mppi" doc="dra_mppi | vanilla_mppi"/>
+  <arg name="planner" default="dra_mppi" doc="a registered planner: dra_mppi | vanilla_mppi | sh_mpc | frenet"/>
   <arg name="predictor" default="constant_velocity" doc="constant_velocity | markov_chain"/>
   <arg name="planner_config" default="$(find dra_mppi_ros)/config/planner.yaml"/>
   <arg name="tracker_config" default="$(find dra_mppi_ros)/config/tracker.yaml"/>

@@ -20,7 +20,7 @@
   <arg name="scenario" default="corridor_4_unimodal" doc="name of config/scenarios/NAME.yaml"/>
   <arg name="scenario_file" default="$(find dra_mppi_ros)/config/scenarios/$(arg scenario).yaml"
        doc="scenario YAML (overrides scenario)"/>
-  <arg name="planner" default="dra_mppi" doc="dra_mppi | vanilla_mppi"/>
+  <arg name="planner" default="dra_mppi" doc="a registered planner: dra_mppi | vanilla_mppi | sh_mpc | frenet"/>
   <arg name="estimator" default="" doc="risk estimator (empty: config/planner.yaml's)"/>
   <arg name="predictor" default="" doc="constant_velocity | markov_chain (empty: the scenario's)"/>
   <arg name="seed" default="-1" doc="simulation seed (-1: the scenario's)"/>

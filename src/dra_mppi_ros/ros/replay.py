@@ -173,7 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="replay", description=__doc__.split("\n\n")[0])
     parser.add_argument("bag", help="recorded bag (odometry + detections; a robot bag or a simulated run)")
     parser.add_argument("-o", "--out", help="output bag (default: BAG without .bag + _replay_PLANNER.bag)")
-    parser.add_argument("--planner", default="dra_mppi", choices=("dra_mppi", "vanilla_mppi"))
+    from dra_mppi_ros.planning.registry import planner_names
+
+    parser.add_argument("--planner", default="dra_mppi", choices=planner_names(),
+                        help="a registered planner (dra_mppi_ros.planning.registry)")
     parser.add_argument("--estimator", default="", help="risk estimator (default: the planner config's)")
     parser.add_argument("--predictor", default="", help="constant_velocity | markov_chain (default: the recorded "
                         "run's, else constant_velocity)")
