@@ -158,7 +158,8 @@ def test_cli_all_good_exit_zero_and_outputs(bag_dir, tmp_path, capsys):
     assert float(rows[0]["task_duration"]) == pytest.approx(4.8)
     assert open(str(out / "t.md")).read() == printed
     assert len(list(csv.DictReader(open(str(out / "s.csv"))))) == 2
-    assert sorted(os.listdir(str(out / "plots"))) == ["max_cp_unimodal.png", "task_duration_unimodal.png"]
+    assert sorted(os.listdir(str(out / "plots"))) == ["forecast_coverage.png", "max_cp_unimodal.png",
+                                                     "task_duration_unimodal.png"]
 
 
 def test_cli_failed_bag_gives_error_row_and_status_one(bag_dir, tmp_path, capsys):

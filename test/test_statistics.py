@@ -80,7 +80,7 @@ def test_summary_statistics_pool_runs_and_compare_planners():
     assert first.latency_ms == pytest.approx(tuple(percentiles(pooled, (50, 99))) + (60.0,))
     assert first.expected_collisions == pytest.approx(0.3) and second.colliding_steps == 2
     text = markdown_report(summaries)
-    assert "| corridor_12_unimodal | Vanilla MPPI | 3 | 33.3 [6.1, 79.2] | 0.4 (DRA-MPPI) |" in text
+    assert "| corridor_12_unimodal | Vanilla MPPI | - | 3 | 33.3 [6.1, 79.2] | 0.4 (DRA-MPPI) |" in text
     assert "## Forecast calibration" in text and "5.0 / 47.9 / 60.0" in text
     csv_text = summary_csv(summaries)
     assert "Runtime p99 [ms]" in csv_text.splitlines()[0]

@@ -1,4 +1,5 @@
-"""Aggregate run scores per scenario (pedestrian model x count x scenario name) x planner, as the paper's
+"""Aggregate run scores per scenario (pedestrian model x count x scenario name x the predictor's uncertainty
+model) x planner, as the paper's
 Tables I/II (the paper's four scenarios have one name per model x count; scenarios of the same model and count
 but different names, e.g. a stress variant, are separate rows).
 
@@ -13,7 +14,7 @@ Which runs each column averages (mean and sample std, ddof = 1):
   closed-loop latency percentiles p50 / p99 / max of ``PlannerStatus.compute_time`` over the same steps.
 - **SR interval**: the 95 % Wilson score interval of successes / scored runs (:mod:`.statistics`).
 - **Fisher p**: two-sided Fisher exact test of this planner's SR against the first planner of the same
-  scenario (in ``planner_order``; NaN for that planner itself).
+  scenario and predictor uncertainty model (in ``planner_order``; NaN for that planner itself).
 - **Task duration median**: of the runs that reached the goal, as the mean and std.
 - **Expected collisions**: the sum over all scored runs of the a-posteriori CP of every control step
   (:mod:`.metrics`); beside it the observed colliding control steps and runs with a collision.
@@ -82,6 +83,7 @@ class GroupSummary:
     durations: List[float] = field(default_factory=list)  # per run that reached the goal, for box plots
     max_cps: List[float] = field(default_factory=list)  # per scored run with CP steps, for box plots
     scenario: str = ""
+    uncertainty: str = ""  # the predictor's uncertainty model (paper / calibrated)
     success_interval: Tuple[float, float] = (float("nan"), float("nan"))  # 95 % Wilson, in %
     fisher_p: float = float("nan")  # vs fisher_reference on the same scenario
     fisher_reference: str = ""
@@ -121,8 +123,8 @@ def pooled_runtime(scores: Sequence[RunScore]) -> Statistic:
     return Statistic(pooled_mean, math.sqrt(max(second - pooled_mean ** 2, 0.0)), int(total))
 
 
-def group_key(score: RunScore) -> Tuple[str, int, str, str]:
-    return (score.model, score.pedestrians, score.scenario, score.planner)
+def group_key(score: RunScore) -> Tuple[str, int, str, str, str]:
+    return (score.model, score.pedestrians, score.scenario, score.uncertainty, score.planner)
 
 
 def pooled_latency(scores: Sequence[RunScore]) -> Tuple[float, float, float]:
@@ -155,11 +157,11 @@ def summarize(scores: Sequence[RunScore], planner_order: Optional[Sequence[str]]
             groups.setdefault(group_key(score), []).append(score)
     order = list(planner_order or [])
 
-    def sort_key(key: Tuple[str, int, str, str]):
-        model, count, scenario, planner = key
+    def sort_key(key: Tuple[str, int, str, str, str]):
+        model, count, scenario, uncertainty, planner = key
         model_rank = MODEL_ORDER.index(model) if model in MODEL_ORDER else len(MODEL_ORDER)
         planner_rank = order.index(planner) if planner in order else len(order)
-        return (model_rank, model, count, scenario, planner_rank, planner)
+        return (model_rank, model, count, scenario, uncertainty, planner_rank, planner)
 
     summaries = []
     for key in sorted(groups, key=sort_key):
@@ -169,7 +171,7 @@ def summarize(scores: Sequence[RunScore], planner_order: Optional[Sequence[str]]
         coverage, pairs = pooled_coverage(runs)
         expected = [s.expected_collisions for s in runs if not math.isnan(s.expected_collisions)]
         summary = GroupSummary(
-            model=key[0], pedestrians=key[1], planner=key[3], scenario=key[2],
+            model=key[0], pedestrians=key[1], planner=key[4], scenario=key[2], uncertainty=key[3],
             scenarios=sorted({s.scenario for s in runs}),
             runs=len(runs),
             successes=sum(s.success for s in runs),
@@ -202,9 +204,9 @@ def summarize(scores: Sequence[RunScore], planner_order: Optional[Sequence[str]]
 
 def _fisher_tests(summaries: Sequence[GroupSummary]) -> None:
     """Set ``fisher_p`` of every planner but the first of its scenario against that first one."""
-    first: Dict[Tuple[str, int, str], GroupSummary] = {}
+    first: Dict[Tuple[str, int, str, str], GroupSummary] = {}
     for s in summaries:
-        key = (s.model, s.pedestrians, s.scenario)
+        key = (s.model, s.pedestrians, s.scenario, s.uncertainty)
         if key not in first:
             first[key] = s
             continue

@@ -36,6 +36,8 @@ Definitions (all times are header stamps, relative to the run's start):
   actual next position to overlap a pedestrian. Beside it, **colliding steps**: at the same steps and times
   (``s_j + dt``) the number where the robot and a ground-truth pedestrian actually overlapped. Calibrated
   forecasts make the two agree on average over many runs (the tables pool them per scenario x planner).
+- **uncertainty**: the predictor's uncertainty model (``paper`` or ``calibrated``) from the recorded predictor
+  config (``run.predictor_config``).
 - **coverage**: the fraction of ground-truth positions inside the forecasts' 50 / 90 / 95 % regions at horizon
   steps 1, 5, 10, 20, and the number of pairs tested per step (:mod:`.calibration`).
 """
@@ -70,6 +72,7 @@ class RunScore:
     model: str = ""
     pedestrians: int = -1
     planner: str = ""
+    uncertainty: str = ""
     seed: int = -1
     index: int = -1
     success: bool = False
@@ -171,6 +174,7 @@ def score_recording(recording: RunRecording, config: Dict[str, Any]) -> RunScore
         model=str(scenario.data["pedestrians"]["model"]),
         pedestrians=int(scenario.data["pedestrians"]["count"]),
         planner=recording.planner,
+        uncertainty=_uncertainty(run),
         seed=int(run.get("seed", scenario.data["seed"])),
         index=int(run.get("index", -1)),
         reached_goal=reached_goal,
@@ -276,6 +280,15 @@ def _colliding_steps(recording: RunRecording, when: np.ndarray, robot_radius: fl
     radii = np.where(crowd.radii > 0, crowd.radii, default_radius)
     overlap = np.where(np.isfinite(centre), centre < robot_radius + radii[None, :], False)
     return int(np.count_nonzero(np.any(overlap, axis=1)))
+
+
+def _uncertainty(run: Dict[str, Any]) -> str:
+    """The predictor's uncertainty model recorded under ``run.predictor_config`` (bags from before the option:
+    ``paper``, the only model then; '' when the bag records no predictor config)."""
+    config = run.get("predictor_config")
+    if not isinstance(config, dict):
+        return ""
+    return str(config.get("uncertainty", "paper"))
 
 
 def _mean_jerk(t: np.ndarray, xy: np.ndarray) -> float:

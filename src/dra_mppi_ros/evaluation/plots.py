@@ -1,5 +1,5 @@
-"""Box plots of task duration and max CP per planner and pedestrian density (the paper's figures), and time
-series of robot bags (CP and minimum distance over time), PNG."""
+"""Box plots of task duration and max CP per planner and pedestrian density (the paper's figures), the forecast
+coverage per horizon step (calibration), and time series of robot bags (CP and minimum distance over time), PNG."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ from typing import Callable, List, Optional, Sequence, Tuple
 import numpy as np
 
 from dra_mppi_ros.evaluation.aggregate import GroupSummary
+from dra_mppi_ros.evaluation.calibration import COVERAGE_LEVELS
+from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS
 from dra_mppi_ros.evaluation.tables import method_label
 
 _COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
@@ -88,7 +90,36 @@ def box_plots(summaries: Sequence[GroupSummary], directory: str, cp_threshold: O
             _grouped_boxplot(path, block, lambda s: s.max_cps, "max CP (a posteriori)",
                              "Maximum joint collision probability, %s predictions" % model, cp_threshold)
             written.append(path)
+    if any(s.coverage_pairs.get(k, 0) for s in summaries for k in COVERAGE_STEPS):
+        path = os.path.join(directory, "forecast_coverage.png")
+        coverage_plot(path, summaries)
+        written.append(path)
     return written
+
+
+def coverage_plot(path: str, summaries: Sequence[GroupSummary]) -> None:
+    """Coverage of the forecasts' regions against the horizon step, one panel per level (the level dashed),
+    one line per scenario x planner."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(COVERAGE_LEVELS), figsize=(3.4 * len(COVERAGE_LEVELS), 3.4), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, level in zip(axes, COVERAGE_LEVELS):
+        for i, s in enumerate(summaries):
+            values = [100.0 * s.coverage.get((level, k), float("nan")) for k in COVERAGE_STEPS]
+            ax.plot(COVERAGE_STEPS, values, marker="o", markersize=3, color=_COLOURS[i % len(_COLOURS)],
+                    linestyle="-" if i < len(_COLOURS) else "--",
+                    label="%s, %s" % (s.scenario or s.pedestrians, method_label(s.planner)))
+        ax.axhline(100.0 * level, color="0.3", linestyle="--", linewidth=1)
+        ax.set_xticks(COVERAGE_STEPS)
+        ax.set_xlabel("horizon step")
+        ax.set_title("%d %% region" % round(100 * level), fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("coverage [%]")
+    axes[0].set_ylim(0, 100)
+    axes[-1].legend(fontsize=6, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def time_series_plot(path: str, panels: Sequence[Tuple[str, Sequence[Tuple[str, Sequence[float], Sequence[float]]],

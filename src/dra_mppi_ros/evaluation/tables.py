@@ -103,7 +103,7 @@ def detail_header(personal_space: float) -> List[str]:
 
 
 STATISTICS_COLUMNS = (
-    "Scenario", "Method", "Runs", "SR (%) [95 % CI]", "Fisher p (vs)", "Task Duration [s] mean (std)",
+    "Scenario", "Method", "Forecasts", "Runs", "SR (%) [95 % CI]", "Fisher p (vs)", "Task Duration [s] mean (std)",
     "Task Duration [s] median", "Collisions: runs / colliding steps", "Expected colliding steps (sum CP)",
     "Runtime p50 / p99 / max [ms]",
 )
@@ -127,7 +127,8 @@ def statistics_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
         low, high = s.success_interval
         interval = "-" if math.isnan(low) else "%s [%.1f, %.1f]" % (_percent(s.success_rate), low, high)
         rows.append([
-            s.scenario or "%s %d" % (s.model, s.pedestrians), method_label(s.planner), str(s.runs), interval,
+            s.scenario or "%s %d" % (s.model, s.pedestrians), method_label(s.planner), s.uncertainty or "-",
+            str(s.runs), interval,
             _p_value(s), mean_std(s.task_duration, 2), _number(s.task_duration.median, 2),
             "%d / %d" % (s.collisions, s.colliding_steps),
             "-" if math.isnan(s.expected_collisions) else "%.2f" % s.expected_collisions,
@@ -138,7 +139,7 @@ def statistics_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
 
 def calibration_header() -> List[str]:
     levels = "/".join("%d" % round(100 * a) for a in COVERAGE_LEVELS)
-    return ["Scenario", "Method"] + ["Step %d: %s %% [pairs]" % (k, levels) for k in COVERAGE_STEPS]
+    return ["Scenario", "Method", "Forecasts"] + ["Step %d: %s %% [pairs]" % (k, levels) for k in COVERAGE_STEPS]
 
 
 def calibration_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
@@ -153,7 +154,8 @@ def calibration_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
             else:
                 cells.append("%s [%d]" % (" / ".join(_number(100 * v, 1) for v in values),
                                           s.coverage_pairs.get(k, 0)))
-        rows.append([s.scenario or "%s %d" % (s.model, s.pedestrians), method_label(s.planner)] + cells)
+        rows.append([s.scenario or "%s %d" % (s.model, s.pedestrians), method_label(s.planner),
+                     s.uncertainty or "-"] + cells)
     return rows
 
 
@@ -220,7 +222,7 @@ SUMMARY_COLUMNS = (
     "Reached goal", "Collisions (%)", "Timeouts (%)", "Incomplete",
     "Min clearance [m] mean", "Min clearance [m] std", "Time near [s] mean", "Time near [s] std",
     "Path length [m] mean", "Path length [m] std", "Mean jerk [m/s^3] mean", "Mean jerk [m/s^3] std",
-    "Scenario", "SR low (%)", "SR high (%)", "Fisher p", "Fisher reference", "Task Duration [s] median",
+    "Scenario", "Forecasts", "SR low (%)", "SR high (%)", "Fisher p", "Fisher reference", "Task Duration [s] median",
     "Runtime p50 [ms]", "Runtime p99 [ms]", "Runtime max [ms]", "Expected colliding steps", "Colliding steps",
     "CP steps",
 ) + tuple("Coverage %d%% step %d" % (round(100 * a), k) for k in COVERAGE_STEPS for a in COVERAGE_LEVELS) \
@@ -240,9 +242,9 @@ def summary_csv(summaries: Sequence[GroupSummary]) -> str:
                    s.timeout_rate, s.incomplete]
         for stat in (s.min_clearance, s.time_near_pedestrians, s.path_length, s.mean_jerk):
             values += [stat.mean, stat.std]
-        values += [s.scenario, s.success_interval[0], s.success_interval[1], s.fisher_p, s.fisher_reference,
-                   s.task_duration.median] + list(s.latency_ms) + [s.expected_collisions, s.colliding_steps,
-                                                                   s.cp_steps]
+        values += [s.scenario, s.uncertainty, s.success_interval[0], s.success_interval[1], s.fisher_p,
+                   s.fisher_reference, s.task_duration.median] + list(s.latency_ms) \
+            + [s.expected_collisions, s.colliding_steps, s.cp_steps]
         values += [s.coverage.get((a, k), float("nan")) for k in COVERAGE_STEPS for a in COVERAGE_LEVELS]
         values += [s.coverage_pairs.get(k, 0) for k in COVERAGE_STEPS]
         writer.writerow([_csv_value(v) for v in values])
