@@ -110,7 +110,7 @@ class FrenetPlanner(BaselinePlanner):
         else:
             plan_states, plan_cost = states[best], float(costs[best])
             self._accel = float(accels[best, 1])
-            status, reason = STATUS_OK, "ok"
+            status, reason = STATUS_OK, "ok; %d of %d lattice candidates feasible" % (n_feasible, len(costs))
         order = np.argsort(masked)[:min(self.config["top_samples"], n_feasible)]
         diag = self.diagnostics(agents, status=status, reason=reason, min_cost=float(plan_cost),
                                 num_samples=int(len(costs) + 1),

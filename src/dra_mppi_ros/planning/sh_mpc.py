@@ -217,7 +217,7 @@ class ShMpcPlanner(BaselinePlanner):
         if slack_max > self.sh["slack_tolerance"]:
             reason = "constraints relaxed (infeasible): slack %.3f m; ipopt %s in %d iterations" % (
                 slack_max, status, iters)
-        diag = self.diagnostics(agents, status=STATUS_OK, reason=reason, min_cost=float(sol["f"]), eta=float(iters),
+        diag = self.diagnostics(agents, status=STATUS_OK, reason=reason, min_cost=float(sol["f"]),
                                 num_samples=self.sh["scenarios"], extra=extra)
         cp = self.set_plan_risk(diag, states, agents)
         command = states[1, 3:5].copy()
@@ -234,7 +234,7 @@ class ShMpcPlanner(BaselinePlanner):
         extra.update(fallback=True, iterations=iters)
         extra.setdefault("solver_status", "exception")
         self._warm = None
-        return self.braking(state, agents, status, why + ": braking (fallback)", eta=float(iters),
+        return self.braking(state, agents, status, why + ": braking (fallback)",
                             num_samples=self.sh["scenarios"], extra=extra)
 
     def _violation(self, z: np.ndarray, params: np.ndarray) -> float:
