@@ -87,14 +87,15 @@ def test_solver_failure_brakes_with_the_reason():
 
 
 def test_an_inexact_feasible_iterate_is_used_and_said_so():
+    # the cold start is dynamically feasible, so an iterate stopped after 3 iterations is too
     planner = sh_mpc(sh_mpc={"max_iter": 3})
     result = planner.plan([0.0, 0.0, 0.0, 1.5, 0.0], None, 0.0)
     extra = result.diagnostics.extra
-    if extra["solver_status"] == "Maximum_Iterations_Exceeded":
-        assert result.status == STATUS_OK and "feasible iterate used" in result.diagnostics.reason
-    else:
-        assert extra["solver_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-    assert extra["iterations"] <= 3 and not extra["fallback"]
+    assert extra["solver_status"] == "Maximum_Iterations_Exceeded" and extra["iterations"] == 3
+    assert result.status == STATUS_OK and "feasible iterate used" in result.diagnostics.reason
+    assert extra["violation"] <= 1e-3 and not extra["fallback"]
+    strict = sh_mpc(sh_mpc={"max_iter": 3, "accept_inexact": False}).plan([0.0, 0.0, 0.0, 1.5, 0.0], None, 0.0)
+    assert strict.status == STATUS_BRAKING and strict.diagnostics.extra["fallback"]
 
 
 # ---------------------------------------------------------------------------------------------- inputs, config
