@@ -3,7 +3,7 @@ name: constant_velocity            # constant_velocity | markov_chain
 horizon: 20                        # prediction steps T (paper: 20)
 dt: 0.2                            # seconds per step (paper: 0.2)
 noise_std: 0.3                     # velocity noise std s (m/s), Sigma_w = s^2 I (paper: 0.3 sim, 0.1 real robot)
-uncertainty: paper                 # paper: Sigma_i = (i+1) dt^2 s^2 I | calibrated: learnt online from the forecast errors
+uncertainty: calibrated            # calibrated: learnt online from the forecast errors | paper: Sigma_i = (i+1) dt^2 s^2 I
 calibration:                       # uncertainty: calibrated (dra_mppi_ros.prediction.calibration)
   window: 300                      # residuals kept per horizon step and context (sliding window)
   prior_weight: 20.0               # pseudo-residuals of the prior (the paper's model with noise_std)

@@ -79,7 +79,7 @@ def assert_covariance_close(predicted, samples, rtol=0.10):
 def test_constant_velocity_matches_the_paper_noise_model(noise_std):
     rng = np.random.default_rng(11)
     p, v = np.array([1.0, -2.0]), np.array([1.3, -0.4])
-    predictor = make_predictor({"name": "constant_velocity", "noise_std": noise_std})
+    predictor = make_predictor({"name": "constant_velocity", "noise_std": noise_std, "uncertainty": "paper"})
     prediction = predictor.predict(snapshot_of(AgentState(5, p, v, radius=0.25)))
     assert prediction.means.shape == (1, 1, T, 2) and prediction.covariances.shape == (1, 1, T, 2, 2)
     steps = np.arange(1, T + 1)
@@ -100,8 +100,9 @@ def test_tracker_covariance_is_added_and_matches_an_uncertain_start():
     pos_cov = np.array([[0.02, 0.005], [0.005, 0.01]])
     vel_cov = np.array([[0.03, -0.01], [-0.01, 0.02]])
     agent = AgentState(1, p, v, position_covariance=pos_cov, velocity_covariance=vel_cov)
-    plain = make_predictor({"noise_std": 0.3}).predict(snapshot_of(agent))
-    full = make_predictor({"noise_std": 0.3, "include_tracker_covariance": True}).predict(snapshot_of(agent))
+    plain = make_predictor({"noise_std": 0.3, "uncertainty": "paper"}).predict(snapshot_of(agent))
+    full = make_predictor({"noise_std": 0.3, "include_tracker_covariance": True,
+                           "uncertainty": "paper"}).predict(snapshot_of(agent))
     steps = np.arange(1, T + 1)[:, None, None]
     np.testing.assert_allclose(full.covariances[0, 0] - plain.covariances[0, 0],
                                pos_cov + steps ** 2 * DT ** 2 * vel_cov)
@@ -135,7 +136,7 @@ def test_markov_chain_weights_sum_to_one_and_equal_the_chain_probabilities():
 @pytest.mark.parametrize("speed", [0.8, 1.3, 1.8])
 def test_markov_chain_modes_cover_simulated_multimodal_pedestrians(speed, noise_std):
     rng = np.random.default_rng(int(speed * 10 + noise_std * 100))
-    predictor = make_predictor({"name": "markov_chain", "noise_std": noise_std})
+    predictor = make_predictor({"name": "markov_chain", "noise_std": noise_std, "uncertainty": "paper"})
     p = np.array([2.0, -1.0])
     prediction = predictor.predict(snapshot_of(AgentState(0, p, [speed, 0.0])))
     samples, _ = simulate_markov_chain(rng, p, speed, noise_std)

@@ -79,7 +79,7 @@ PREDICTOR_SCHEMA = Schema(
             "(paper: 0.3 in simulation, 0.1 on the real robot)", minimum=1e-6,
         ),
         "uncertainty": Field(
-            "str", "paper",
+            "str", "calibrated",
             "paper: Sigma_i = (i+1) dt^2 s^2 I (the paper's model); calibrated: per-step covariances learnt online "
             "from the predictor's own forecast errors, the paper's model as their prior (calibration section)",
             choices=UNCERTAINTY_MODELS,
