@@ -18,8 +18,10 @@ Gaussian shape and only its covariance is learnt:
 
 1. **Residuals.** Each forecast made at ``s`` is stored; when the agent's track covers ``s + (k+1) dt`` (its
    tracked positions linearly interpolated, gaps up to ``max_gap``), the residual of step k is the tracked
-   position minus the forecast mean (for a mixture: the nearest mode's mean -- the modes model the switch, the
-   residual what is left). Residuals are rotated into the agent's heading frame at forecast time (along-track
+   position minus the forecast mean (for a mixture: the mean of the mode nearest to the path so far, i.e. with
+   the least squared error summed over the steps checked up to k -- the modes model the switch, the residual
+   what is left; the nearest mode at step k alone would often be another mode than the one followed).
+   Residuals are rotated into the agent's heading frame at forecast time (along-track
    errors, from speed changes, differ from cross-track ones, from steering); agents slower than ``min_speed``
    use the world frame. Residuals beyond ``max_residual_speed * elapsed + 0.5 m`` are tracking errors (an id
    swap), not motion, and are dropped.
@@ -63,6 +65,10 @@ from typing import Any, Dict, Mapping, Optional
 
 import numpy as np
 
+#: Seconds (of snapshot stamps) between re-estimates of the covariances while forecasting (they change slowly: a
+#: window holds seconds of residuals); :meth:`ResidualCalibrator.step_covariances` always re-estimates.
+REFRESH_PERIOD = 0.5
+
 #: Contexts of a forecast: index 0 free (no neighbour within ``interaction_distance``), 1 close.
 FREE, CLOSE = 0, 1
 
@@ -104,7 +110,9 @@ class ResidualCalibrator:
         self._f_rotation = np.zeros((0, 2, 2))
         self._f_context = np.zeros(0, dtype=np.int64)
         self._f_next = np.zeros(0, dtype=np.int64)
+        self._f_sse = np.zeros((0, 0))  # [R, M] squared errors of each mode summed over the checked steps
         self._latest = -math.inf
+        self._refreshed = -math.inf
         self._dirty = True
         self._covariances = np.broadcast_to(self.prior, (self.contexts,) + self.prior.shape).copy()
         self._scales = np.ones((self.contexts, self.horizon))
@@ -175,14 +183,15 @@ class ResidualCalibrator:
             return
         self._f_stamp, self._f_column, self._f_rotation = self._f_stamp[keep], self._f_column[keep], \
             self._f_rotation[keep]
-        self._f_context, self._f_next = self._f_context[keep], self._f_next[keep]
+        self._f_context, self._f_next, self._f_sse = self._f_context[keep], self._f_next[keep], self._f_sse[keep]
         if self._f_means is not None:
             self._f_means, self._f_modes = self._f_means[keep], self._f_modes[keep]
 
     def covariances(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
         """World-frame covariances [N, T, 2, 2] for agents at ``positions`` / ``velocities`` [N, 2] (their context
-        and heading are kept for :meth:`record`)."""
-        self._refresh()
+        and heading are kept for :meth:`record`); re-estimated at most every :data:`REFRESH_PERIOD`."""
+        if self._latest - self._refreshed >= REFRESH_PERIOD - 1e-9 or self._latest < self._refreshed:
+            self._refresh()
         n = positions.shape[0]
         context = np.zeros(n, dtype=np.int64)
         if self.contexts > 1 and n > 1:
@@ -218,6 +227,9 @@ class ResidualCalibrator:
         self._f_rotation = np.concatenate([self._f_rotation, rotation])
         self._f_context = np.append(self._f_context, context)
         self._f_next = np.append(self._f_next, np.zeros(n, dtype=np.int64))
+        if self._f_sse.shape[1] != means.shape[1]:
+            self._f_sse = np.zeros((self._f_sse.shape[0], means.shape[1]))
+        self._f_sse = np.concatenate([self._f_sse, np.zeros((n, means.shape[1]))])
 
     # ---- internals ----------------------------------------------------------------------------------------
 
@@ -255,8 +267,17 @@ class ResidualCalibrator:
         a, b = self._positions[lo, column], self._positions[hi, column]  # [Q, 2]
         actual = a + frac[:, None] * (b - a)
         errors = actual[:, None, :] - self._f_means[rows, :, k]  # [Q, M, 2]
-        distance = np.sum(errors * errors, axis=2)
-        distance = np.where(self._f_modes[rows] & np.isfinite(distance), distance, np.inf)
+        squared = np.sum(errors * errors, axis=2)  # [Q, M]
+        squared = np.where(np.isfinite(squared), squared, 0.0)
+        # the mode nearest to the path so far (squared errors summed over the steps checked up to k), not to the
+        # point at k alone: a far step's point is often nearer to another mode than to the one it followed
+        total = np.cumsum(squared, axis=0)  # entries are ordered by row, then k
+        first = np.searchsorted(rows, rows, side="left")
+        before = np.where(first[:, None] > 0, total[np.maximum(first - 1, 0)], 0.0)
+        path = self._f_sse[rows] + total - before  # [Q, M]
+        last = np.append(rows[1:] != rows[:-1], True)
+        self._f_sse[rows[last]] = path[last]
+        distance = np.where(self._f_modes[rows] & np.isfinite(np.sum(errors, axis=2)), path, np.inf)
         nearest = np.argmin(distance, axis=1)
         chosen = errors[np.arange(rows.size), nearest]  # [Q, 2]
         rotation = self._f_rotation[rows]
@@ -342,6 +363,7 @@ class ResidualCalibrator:
     def _refresh(self) -> None:
         if not self._dirty:
             return
+        self._refreshed = self._latest
         # a context's valid residuals are the first count of its ring (it wraps only when full)
         valid = np.arange(self.window)[None, None, :] < self._count[:, :, None]  # [C, T, W]
         pooled = np.concatenate(list(self._residuals), axis=1)  # [T, C * W, 2]
