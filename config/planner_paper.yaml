@@ -60,6 +60,7 @@ cost:
   risk_strict_steps: null  # sigma a constraint over the first N steps only (null: all T, the paper)
   risk_tail_hard: 0.0      # per step with CP > sigma beyond risk_strict_steps
   risk_discount: 1.0       # soft/tail risk of step t weighted by gamma^(t-1) (1: the paper)
+  risk_speed: 0.0          # per (CP x m/s) per strict step: slow where a collision is likely (0: the paper)
   wall_hard: 1000.0        # per step inside the wall margin
   wall_soft: 500.0         # per metre inside the wall margin, per step
   goal_decel: 1.0          # v_ref capped at sqrt(2 * goal_decel * remaining) near the goal, m/s^2

@@ -39,3 +39,13 @@ def test_discount_weighs_later_steps_less():
     cp[1, 4] = 0.01
     cost, _ = risk_profile_cost(cp, 0.05, weights(risk_discount=0.5, risk_soft=100.0))
     assert torch.allclose(cost, torch.tensor([1.0, 0.0625]))
+
+
+def test_risk_speed_charges_speed_where_collisions_are_likely():
+    from dra_mppi_ros.planning.critics import risk_speed_cost
+
+    cp = torch.tensor([[0.1, 0.1, 0.0, 0.5]])
+    speed = torch.tensor([[2.0, 1.0, 2.0, 2.0]])
+    assert torch.allclose(risk_speed_cost(cp, speed, weights()), torch.tensor([0.3 + 1.0]))
+    assert torch.allclose(risk_speed_cost(cp, speed, weights(risk_strict_steps=2)), torch.tensor([0.3]))
+    assert COST_SCHEMA.defaults()["risk_speed"] == 0.0  # the paper's critic has no such term

@@ -84,6 +84,8 @@ COST_SCHEMA = Schema(
                                 minimum=0.0),
         "risk_discount": Field("float", 1.0, "soft and tail risk of step t weighted by risk_discount^(t-1) (1: the "
                                "paper)", minimum=0.0, maximum=1.0),
+        "risk_speed": Field("float", 0.0, "weight of sum_t CP_t |v_t| over the strict steps [s/m]: slow where a "
+                            "collision is likely (0: the paper)", minimum=0.0),
         "wall_hard": Field("float", 1000.0, "cost per step closer to a wall than the margin", minimum=0.0),
         "wall_soft": Field("float", 500.0, "cost per metre of wall-margin violation per step", minimum=0.0),
         "goal_decel": Field("float", 1.0, "v_ref is capped at sqrt(2 * goal_decel * remaining path) [m/s^2]",

@@ -19,7 +19,8 @@ The terms (paper eq. (cost); weights in ``config/planner.yaml`` ``cost``):
   paper configuration; weight 0: no term);
 - ``walls``: inside the wall margin (hard per step + soft per metre);
 - ``risk``: ``omega_soft * P_t + omega_hard * 1[P_t > sigma]`` with ``P`` from a risk estimator (DRA-MPPI);
-  optionally a risk budget over the horizon (:func:`risk_profile_cost`: sigma strict for the first steps);
+  optionally a risk budget over the horizon (:func:`risk_profile_cost`: sigma strict for the first steps) and
+  ``risk_speed * sum_t P_t |v_t|`` (:func:`risk_speed_cost`: slow where a collision is likely);
 - ``proximity``: vanilla MPPI's distance cost around the mean predicted positions.
 """
 
@@ -200,6 +201,9 @@ class RiskCritic(Critic):
         cp = torch.nan_to_num(cp, nan=1.0, posinf=1.0, neginf=0.0).clamp(0.0, 1.0)
         w = ctx.weights
         cost, violates = risk_profile_cost(cp, ctx.threshold, w)
+        speed_weight = w.get("risk_speed", 0.0)
+        if speed_weight > 0.0:
+            cost = cost + speed_weight * risk_speed_cost(cp, traj.v[:, 1:], w)
         return CriticResult(cost, violates, cp)
 
 
@@ -227,6 +231,16 @@ def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any]) 
         cost = cost + w.get("risk_tail_hard", 0.0) * (over_f[:, strict:] * profile[strict:]).sum(dim=1)
     violates = over[:, :strict].any(dim=1) if strict else torch.zeros_like(over[:, 0])
     return cost, violates
+
+
+def risk_speed_cost(cp: torch.Tensor, speed: torch.Tensor, w: Mapping[str, Any]) -> torch.Tensor:
+    """``sum_t P_t |v_t|`` [K] over the strict steps (all T when ``risk_strict_steps`` is null): speed where a
+    collision is likely costs, so that a robot boxed in (every sample over sigma) slows down instead of swerving
+    at full speed, and passes oncoming pedestrians slower (``cost.risk_speed`` times this; 0: the paper)."""
+    steps = cp.shape[1]
+    strict = w.get("risk_strict_steps")
+    strict = steps if strict is None else max(0, min(int(strict), steps))
+    return (cp[:, :strict] * speed[:, :strict].abs()).sum(dim=1)
 
 
 class ProximityCritic(Critic):
