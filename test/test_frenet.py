@@ -123,3 +123,25 @@ def test_config_and_registry():
     planner.retune({"estimator": "monte_carlo", "risk_threshold": 0.1})
     assert planner.estimator_name == "monte_carlo" and planner.threshold == 0.1
     assert planner.live_values()["estimator"] == "monte_carlo"
+
+
+def test_start_above_threshold_minimises_risk():
+    planner = frenet()
+    state = np.array([0.0, 0.0, 0.0, 0.5, 0.0])
+    prediction = cv_prediction(0.0, [[0.7, 0.0]], [[0.0, 0.0]])  # a pedestrian right in front
+    result = planner.plan(state, prediction, 0.0)
+    diag = result.diagnostics
+    assert diag.reason.startswith("every candidate exceeds the risk threshold")
+    assert diag.cp_first > SIGMA and diag.steps_over_threshold >= 1
+    assert diag.samples_over_threshold == diag.extra["feasible"]  # no candidate is free of risk
+    # the plan's summed CP is the least of all plans, the braking one included
+    brake = planner.rollout(state, planner.model.brake_controls(state, T, DT))
+    brake_cp = planner.collision_probability(brake[None, 1:, :2], _agents(planner, prediction))[0]
+    assert result.cp.sum() <= brake_cp.sum() + 1e-9
+
+
+def _agents(planner, prediction):
+    from dra_mppi_ros.planning.agents import prepare_agents
+
+    return prepare_agents(prediction, 0.0, DT, T, [0.0, 0.0], planner.robot_radius, planner._reach, 1e-6,
+                          planner.device, planner.dtype)

@@ -23,7 +23,8 @@ One :meth:`FrenetPlanner.plan` per control period:
 5. **Refinement (FISS-like).** ``refine_iterations`` times, the ``refine_top`` cheapest feasible candidates are
    re-sampled at half the previous grid spacing around their ``(d_T, v_T, T_j)`` and evaluated the same way.
 6. **Tracking.** The cheapest feasible candidate is the plan; the command is its velocity set-point after one
-   step. BRAKING when the braking plan is the cheapest or nothing else is feasible.
+   step. BRAKING when the braking plan is the cheapest or nothing else is feasible. When no candidate (and not
+   the braking plan) keeps CP <= sigma at every step, the plan is the one with the least summed CP instead.
 
 Simplified with respect to the papers: lateral motion is always parameterised in time (Werling's low-speed
 mode, ``d(s)``, is replaced by the curvature and yaw-rate checks, which reject sideways motion at low speed);
@@ -102,15 +103,27 @@ class FrenetPlanner(BaselinePlanner):
         masked = np.where(feasible, costs, np.inf)
         best = int(np.argmin(masked)) if n_feasible else -1
         use_brake = n_feasible == 0 or brake_cost <= masked[best]
+        # No plan keeps CP <= sigma (the braking one neither): the cost's trade-off of speed against steps over
+        # sigma no longer means safety, so the plan is the one with the least summed CP (expected colliding steps).
+        over = (cps > self.threshold).any(axis=1)
+        all_risky = bool(n_feasible) and not bool((feasible & ~over).any()) and bool((brake_cp > self.threshold).any())
+        if all_risky:
+            risk = np.where(feasible, cps.sum(axis=1), np.inf)
+            best = int(np.argmin(risk))
+            use_brake = float(brake_cp.sum()) <= risk[best]
         self._accel = 0.0
         if use_brake:
             plan_states, plan_cost = brake, brake_cost
             status = STATUS_BRAKING
             reason = "no feasible candidate: braking" if n_feasible == 0 else "the braking plan has the lowest cost"
+            if all_risky:
+                reason = "every candidate exceeds the risk threshold: braking minimises the summed CP"
         else:
             plan_states, plan_cost = states[best], float(costs[best])
             self._accel = float(accels[best, 1])
             status, reason = STATUS_OK, "ok; %d of %d lattice candidates feasible" % (n_feasible, len(costs))
+            if all_risky:
+                reason = "every candidate exceeds the risk threshold: plan minimises the summed CP"
         order = np.argsort(masked)[:min(self.config["top_samples"], n_feasible)]
         diag = self.diagnostics(agents, status=status, reason=reason, min_cost=float(plan_cost),
                                 num_samples=int(len(costs) + 1),
@@ -118,9 +131,6 @@ class FrenetPlanner(BaselinePlanner):
                                 extra=dict(candidates=int(len(costs) + 1), feasible=n_feasible,
                                            braking=bool(use_brake),
                                            best=None if use_brake else [float(v) for v in params[best]]))
-        if status == STATUS_OK and n_feasible and int(((cps[best] > self.threshold)).sum()) \
-                and np.all((cps[feasible] > self.threshold).any(axis=1)):
-            diag.reason = "every candidate exceeds the risk threshold: plan minimises it"
         cp = self.set_plan_risk(diag, plan_states, agents)
         command = plan_states[1, 3:5].copy()
         controls = np.diff(plan_states[:, 3:5], axis=0) / dt
