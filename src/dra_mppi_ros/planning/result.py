@@ -7,11 +7,13 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-#: Status values (the constants of PlannerStatus.msg, lower case).
-STATUS_OK = "ok"
-STATUS_BRAKING = "braking"
-STATUS_ERROR = "error"
-STATUS_GOAL_REACHED = "goal_reached"
+from dra_mppi_ros.types import StatusCode
+
+#: Status values of the diagnostics (:class:`~dra_mppi_ros.types.StatusCode` labels).
+STATUS_OK = StatusCode.OK.label
+STATUS_BRAKING = StatusCode.BRAKING.label
+STATUS_ERROR = StatusCode.ERROR.label
+STATUS_GOAL_REACHED = StatusCode.GOAL_REACHED.label
 
 
 @dataclass
