@@ -1,7 +1,7 @@
 # The stress suite and the open-space scenarios of issue 12, beside the paper's four (config/experiments.yaml):
 #   scripts/run_paper_experiments --config config/experiments_stress.yaml [--runs 100]
 #   make experiments ARGS="--config config/experiments_stress.yaml"
-# Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.evaluation.experiments). 30 runs per cell keep it at ~20 min on 2
+# Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign). 30 runs per cell keep it at ~20 min on 2
 # idle cores (10 scenarios x 2 planners x 30 runs, ~3.5 s per run); pass --runs 100 for the issue's targets.
 # Seeds 5000 + i: not used by any tuning sweep (docs/results/sweep.md tunes on seeds 1000 + i).
 runs: 30                     # runs per scenario x planner (--runs 100 for the targets' cells)

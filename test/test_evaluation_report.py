@@ -17,7 +17,11 @@ from dra_mppi_ros.evaluation import RunScore, summarize
 from dra_mppi_ros.evaluation.aggregate import Statistic, pooled_runtime
 from dra_mppi_ros.evaluation.cli import main as score_main
 from dra_mppi_ros.evaluation.config import SCORING_SCHEMA, default_config_path
-from dra_mppi_ros.evaluation.experiments import (
+from dra_mppi_ros.evaluation.metrics import FIELDS
+from dra_mppi_ros.evaluation.plots import box_plots
+from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
+from dra_mppi_ros.evaluation.tables import markdown_report, runs_csv, summary_csv
+from dra_mppi_ros.experiments.campaign import (
     EXPERIMENTS_SCHEMA,
     bag_is_complete,
     plan_tasks,
@@ -25,10 +29,6 @@ from dra_mppi_ros.evaluation.experiments import (
     shape_checks,
     write_report,
 )
-from dra_mppi_ros.evaluation.metrics import FIELDS
-from dra_mppi_ros.evaluation.plots import box_plots
-from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
-from dra_mppi_ros.evaluation.tables import markdown_report, runs_csv, summary_csv
 from dra_mppi_ros.simulation.scenario import Scenario
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -1,4 +1,9 @@
-"""Where the tasks of an experiment campaign run (one run, or one bag to score, per task).
+"""Experiment campaigns: the apps above the library (nothing in the core imports this package).
+
+- :mod:`.campaign`: ``run_paper_experiments`` (``make experiments``): runs, scoring, the report (RESULTS.md);
+- :mod:`.sweep`: ``scripts/sweep``, a grid over planner-config keys scored into a CSV and a Pareto plot;
+
+Where the tasks of a campaign run (one run, or one bag to score, per task):
 
 - :mod:`.backends`: the backend protocol (submit tasks, iterate completions, cancel), the local process pool
   (the default) and Ray (``--backend ray``, imported only then), the one driver loop :func:`~.backends.drive`

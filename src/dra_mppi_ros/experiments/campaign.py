@@ -10,9 +10,9 @@
    finished, ...`` (exit status 130). ``--skip-existing`` resumes: every bag already there is scored first, a
    bag the scorer accepts is reused (its score is the one reported), any other (truncated, unfinished, a time
    reset, ...) is renamed ``*.bag.rejected`` and its run is run again.
-2. Scores every bag (:mod:`.scoring`) and writes the report (``RESULTS.md``): the tables in the paper's
-   layout, box plots and CSV tables (``docs/results/``), the paper's figures for comparison, checks of the
-   expected shape, runner-vs-scorer agreement, and the commit, machine and date.
+2. Scores every bag (:mod:`dra_mppi_ros.evaluation.scoring`) and writes the report (``RESULTS.md``): the
+   tables in the paper's layout, box plots and CSV tables (``docs/results/``), the paper's figures for
+   comparison, checks of the expected shape, runner-vs-scorer agreement, and the commit, machine and date.
 
 ``--score-only`` skips step 1 (re-score existing bags). Parameters: ``config/experiments.yaml``.
 Output paths (``out``, ``results``, ``plots``) are checked before anything runs. Exit status: 0 when every run
@@ -30,7 +30,7 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-from dra_mppi_ros.configuration import ConfigError, Field, Schema, load_validated
+from dra_mppi_ros.configuration import ConfigError, Field, Schema, config_path, load_validated
 from dra_mppi_ros.evaluation.aggregate import GroupSummary, summarize
 from dra_mppi_ros.evaluation.config import load_scoring_config
 from dra_mppi_ros.evaluation.metrics import RunScore
@@ -51,7 +51,6 @@ from dra_mppi_ros.evaluation.tables import (
 from dra_mppi_ros.experiments.backends import BackendError, add_backend_arguments, backend_from_args
 from dra_mppi_ros.experiments.scoring import score_bags_on
 from dra_mppi_ros.output_paths import OutputPathError, check_output_dir, check_output_file
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.runner import (
     INTERRUPTED_STATUS,
     Interrupted,
@@ -526,7 +525,3 @@ def campaign(args: argparse.Namespace, argv: Sequence[str], config: Dict[str, An
               % os.path.join(config["out"], "failures.log"), file=sys.stderr)
     return 1 if failed_runs or errors else 0
 
-
-def run() -> None:
-    """Entry point of ``scripts/run_paper_experiments``."""
-    sys.exit(main())
