@@ -15,7 +15,6 @@ import pytest
 from dra_mppi_ros.configuration import ConfigError, load_validated
 from dra_mppi_ros.evaluation import RunScore, summarize
 from dra_mppi_ros.evaluation.aggregate import Statistic, pooled_runtime
-from dra_mppi_ros.evaluation.cli import main as score_main
 from dra_mppi_ros.evaluation.config import SCORING_SCHEMA, default_config_path
 from dra_mppi_ros.evaluation.metrics import FIELDS
 from dra_mppi_ros.evaluation.plots import box_plots
@@ -29,6 +28,7 @@ from dra_mppi_ros.experiments.campaign import (
     shape_checks,
     write_report,
 )
+from dra_mppi_ros.experiments.score_bags import main as score_main
 from dra_mppi_ros.simulation.scenario import Scenario
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

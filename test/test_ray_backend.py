@@ -25,7 +25,8 @@ import time
 import pytest
 import yaml
 
-from dra_mppi_ros.evaluation import cli, experiments
+from dra_mppi_ros.experiments import campaign as experiments
+from dra_mppi_ros.experiments import score_bags as cli
 from dra_mppi_ros.experiments.backends import BackendError, FileData, RayBackend
 from dra_mppi_ros.simulation import runner
 from dra_mppi_ros.simulation.config_files import config_path

@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 import yaml
 
-from dra_mppi_ros.evaluation import cli, compare, load_scoring_config
+from dra_mppi_ros.evaluation import compare, load_scoring_config
 from dra_mppi_ros.evaluation.bag_reader import read_robot_run
+from dra_mppi_ros.experiments import score_bags as cli
 
 REPO = Path(__file__).resolve().parents[1]
 RUN_SECONDS = 6.0

@@ -260,7 +260,7 @@ def test_other_bags_still_scored_in_parallel(tmp_path):
 
 def test_evaluation_imports_no_ros():
     """The scorer runs on a laptop without ROS: nothing under evaluation/ imports rospy or genpy."""
-    code = ("import sys, dra_mppi_ros.evaluation, dra_mppi_ros.evaluation.cli, dra_mppi_ros.evaluation.plots, "
+    code = ("import sys, dra_mppi_ros.evaluation, dra_mppi_ros.experiments.score_bags, dra_mppi_ros.evaluation.plots, "
             "dra_mppi_ros.experiments.campaign, dra_mppi_ros.bench.scoring; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('rospy', 'genpy', 'roslib')]; "
             "assert not bad, bad")

@@ -10,10 +10,12 @@
 - :mod:`.scoring`: :func:`score_bags` over many bags in worker processes, failures as error rows.
 - :mod:`.aggregate`, :mod:`.tables`, :mod:`.plots`: Tables I/II (markdown, CSV) and box plots.
 - :mod:`.compare` (``scripts/compare_replays``): two planners' commands and CPs on the same recording.
-- :mod:`.cli` (``scripts/score_bags``); the campaign behind ``scripts/run_paper_experiments`` is
-  :mod:`dra_mppi_ros.experiments.campaign`;
-  :mod:`.synthetic` writes bags with known content (``scripts/benchmark_scoring``: :mod:`dra_mppi_ros.bench.scoring`);
+- :mod:`.synthetic` writes bags with known content (``scripts/benchmark_scoring``: :mod:`dra_mppi_ros.bench.scoring`);
   :mod:`.paper_reference` holds the paper's figures, :mod:`.provenance` the commit and machine.
+
+The command lines above it live in :mod:`dra_mppi_ros.experiments`: ``scripts/score_bags``
+(:mod:`~dra_mppi_ros.experiments.score_bags`) and ``scripts/run_paper_experiments``
+(:mod:`~dra_mppi_ros.experiments.campaign`).
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """Experiment campaigns: the apps above the library (nothing in the core imports this package).
 
 - :mod:`.campaign`: ``run_paper_experiments`` (``make experiments``): runs, scoring, the report (RESULTS.md);
+- :mod:`.score_bags`: ``scripts/score_bags``, the offline scorer's command line (tables, CSV, plots);
 - :mod:`.sweep`: ``scripts/sweep``, a grid over planner-config keys scored into a CSV and a Pareto plot;
 
 Where the tasks of a campaign run (one run, or one bag to score, per task):

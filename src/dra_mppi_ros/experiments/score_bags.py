@@ -1,8 +1,9 @@
 """``score_bags``: score run bags offline (rosbags only, no ROS) into tables, CSV, JSON and box plots.
 
 Simulated runs (with ``/scenario`` and ground truth) go into the paper's tables; a bag without ``/scenario`` (or
-every bag, with ``--robot``) is scored as a robot bag (:mod:`.robot`: a posteriori CP, distances to the tracked
-pedestrians, speed, compute time, stops) into its own table, CSV rows and a CP / distance plot per bag.
+every bag, with ``--robot``) is scored as a robot bag (:mod:`dra_mppi_ros.evaluation.robot`: a posteriori CP,
+distances to the tracked pedestrians, speed, compute time, stops) into its own table, CSV rows and a CP / distance
+plot per bag.
 
 Exit status: 0 when every bag was scored, 1 when any bag became an error row (or none was found),
 2 for bad arguments, configuration or an output path that cannot be written (checked before scoring).
