@@ -11,10 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-from dra_mppi_ros.evaluation import SCORING_SCHEMA, cli, find_bags, score_bag, score_bags, summarize
+from dra_mppi_ros.evaluation import SCORING_SCHEMA, find_bags, score_bag, score_bags, summarize
 from dra_mppi_ros.evaluation.errors import TimeResetError
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
 from dra_mppi_ros.evaluation.tables import markdown_report
+from dra_mppi_ros.experiments import score_bags as cli
 from dra_mppi_ros.recording import RunRecorder
 from dra_mppi_ros.simulation.scenario import Scenario
 

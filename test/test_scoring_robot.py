@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 from scipy.stats import ncx2
 
-from dra_mppi_ros.evaluation import SCORING_SCHEMA, cli, score_bag
+from dra_mppi_ros.evaluation import SCORING_SCHEMA, score_bag
 from dra_mppi_ros.evaluation.robot import RobotScore, normalise_reason
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, reference_path_message, write_run_bag
+from dra_mppi_ros.experiments import score_bags as cli
 from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.types import MixturePrediction
 
