@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 import yaml
 
-from dra_mppi_ros.evaluation import SCORING_SCHEMA, experiments, score_bag
+from dra_mppi_ros.evaluation import SCORING_SCHEMA, score_bag
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
+from dra_mppi_ros.experiments import campaign as experiments
 from dra_mppi_ros.recording import EVALUATION_TOPICS
 from dra_mppi_ros.simulation import closed_loop, runner, world
 from dra_mppi_ros.simulation.config_files import config_path
