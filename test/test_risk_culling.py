@@ -135,3 +135,24 @@ def test_mixture_with_sharp_and_wide_modes():
     expected = reference(positions, means, covs, weights, 0.55)
     for est in (culled, torch_path):
         assert (est(positions, means, covs, weights, 0.55) - expected).abs().max() < CULL_TOLERANCE
+
+
+def test_input_cache_reuses_only_unchanged_tensors():
+    """The estimator reuses the checked mixture for the same tensors (the planner's samples, then plan) and
+    notices in-place changes and new objects."""
+    rng = np.random.default_rng(4)
+    scene = crowd_scene(rng, agents=5, modes=4, anisotropic=True, rollouts=30, horizon=8)
+    positions, means, covs, weights, radius = (torch.as_tensor(a) for a in scene.arrays)
+    est, fresh = make_estimator("exact"), make_estimator("exact")
+    first = est(positions, means, covs, weights, radius)
+    assert torch.equal(first, fresh(positions, means, covs, weights, radius))
+    other = positions[:1] + 0.3
+    assert torch.equal(est(other, means, covs, weights, radius), make_estimator("exact")(other, means, covs,
+                                                                                         weights, radius))
+    means.add_(0.5)  # in place: the version changes, the cache must not answer
+    assert torch.equal(est(positions, means, covs, weights, radius),
+                       make_estimator("exact")(positions, means, covs, weights, radius))
+    bad = means.clone()
+    bad[0, 0, 0, 0] = float("nan")
+    with pytest.raises(ValueError):
+        est(positions, bad, covs, weights, radius)

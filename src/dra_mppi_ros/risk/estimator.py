@@ -35,7 +35,8 @@ class RiskEstimator(abc.ABC):
     def __call__(self, positions: ArrayLike, means: ArrayLike, covariances: ArrayLike,
                  weights: ArrayLike, radius: Union[float, ArrayLike]) -> torch.Tensor:
         device = resolve_device(positions, self.device)
-        inputs = prepare_inputs(positions, means, covariances, weights, radius, device, self.dtype)
+        inputs = prepare_inputs(positions, means, covariances, weights, radius, device, self.dtype,
+                                cache=self.__dict__.setdefault("_input_cache", {}))
         if inputs.num_modes == 0 or inputs.num_rollouts == 0 or inputs.horizon == 0:
             return torch.zeros(inputs.num_rollouts, inputs.horizon, dtype=self.dtype, device=device)
         with torch.no_grad():

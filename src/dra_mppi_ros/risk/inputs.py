@@ -12,7 +12,7 @@ entries with the owning agent's index, which is what every estimator works on.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional, Union
+from typing import Any, Dict, Optional, Tuple, Union
 
 import numpy as np
 import torch
@@ -101,16 +101,80 @@ def prepare_inputs(
     radius: Union[float, ArrayLike],
     device: torch.device,
     dtype: torch.dtype,
+    cache: Optional[Dict[str, Any]] = None,
 ) -> MixtureInputs:
     """Check shapes and values, drop zero-weight modes, re-centre, convert to ``dtype``.
 
     Raises :class:`RiskInputError` naming the input on a wrong shape, a NaN / inf in a used value, a
     negative weight, a non-positive radius or a covariance that is not positive semi-definite.
+
+    ``cache`` (a dict the caller keeps, e.g. an estimator): when ``means``, ``covariances``, ``weights``
+    (and ``radius``, if a tensor) are the very tensor objects of the previous call, unmodified (same
+    ``_version``), with the same steps, device and dtype, their checked and converted form is reused
+    and only ``positions`` are processed (the planner calls its estimator for the samples and then for
+    the plan with one prediction). The cache holds references to those tensors, so their ids stay valid.
     """
     pos = _as_tensor(positions, "positions", device)
     if pos.ndim != 3 or pos.shape[-1] != 2:
         raise RiskInputError("positions must be [K, T, 2], got %s" % (tuple(pos.shape),))
     k, steps = int(pos.shape[0]), int(pos.shape[1])
+    key = _cache_key(means, covariances, weights, radius, steps, device, dtype) if cache is not None else None
+    mixture = None
+    if key is not None and _same_key(cache.get("key"), key):
+        mixture = cache["mixture"]
+        _check_finite(pos, "positions")
+    else:
+        mixture = _prepare_mixture(pos, means, covariances, weights, radius, steps, device, dtype)
+        if key is not None:
+            cache["key"], cache["mixture"] = key, mixture
+    mu64, cov_active, w_active, agent_index, rad, n_o = mixture
+    if k and steps:
+        origin = pos[0, 0].to(torch.float64)
+    else:
+        origin = torch.zeros(2, dtype=torch.float64, device=device)
+    return MixtureInputs(
+        positions=(pos.to(torch.float64) - origin).to(dtype),
+        means=(mu64 - origin).to(dtype),
+        covariances=cov_active,
+        weights=w_active,
+        agent=agent_index,
+        radius=rad[agent_index],
+        agent_radius=rad,
+        num_agents=n_o,
+        origin=origin,
+    )
+
+
+def _cache_key(means: Any, covariances: Any, weights: Any, radius: Any, steps: int, device: torch.device,
+               dtype: torch.dtype) -> Optional[Tuple[Any, ...]]:
+    """Identity key of a mixture given as tensors (None when any part is not a tensor / float)."""
+    parts = []
+    for value in (means, covariances, weights):
+        if not isinstance(value, torch.Tensor):
+            return None
+        parts.append((value, value._version))
+    if isinstance(radius, torch.Tensor):
+        parts.append((radius, radius._version))
+    elif isinstance(radius, (int, float)) and not isinstance(radius, bool):
+        parts.append((None, float(radius)))
+    else:
+        return None
+    return tuple(parts) + ((steps, str(device), dtype),)
+
+
+def _same_key(old: Optional[Tuple[Any, ...]], new: Tuple[Any, ...]) -> bool:
+    if old is None or len(old) != len(new):
+        return False
+    for (obj_a, ver_a), (obj_b, ver_b) in zip(old[:-1], new[:-1]):
+        if obj_a is not obj_b or ver_a != ver_b:
+            return False
+    return old[-1] == new[-1]
+
+
+def _prepare_mixture(pos: torch.Tensor, means: ArrayLike, covariances: ArrayLike, weights: ArrayLike,
+                     radius: Union[float, ArrayLike], steps: int, device: torch.device, dtype: torch.dtype):
+    """The mixture's checks and conversions: ``(means float64 [Q, T, 2] absolute, covariances [Q, T, 2, 2],
+    weights [Q], agent [Q], radius [N_o] (dtype), N_o)``; ``pos`` is checked for NaN / inf in turn."""
     mu = _as_tensor(means, "means", device)
     cov = _as_tensor(covariances, "covariances", device)
     w = _as_tensor(weights, "weights", device)
@@ -138,10 +202,6 @@ def prepare_inputs(
     if n_o and bool((rad <= 0).any()):
         raise RiskInputError("radius must be positive")
 
-    if k and steps:
-        origin = pos[0, 0].to(torch.float64)
-    else:
-        origin = torch.zeros(2, dtype=torch.float64, device=device)
     active = w > 0
     agent_index = torch.arange(n_o, device=device)[:, None].expand(n_o, n_m)[active]
     mu_active = mu[active]
@@ -155,18 +215,8 @@ def prepare_inputs(
         minor = 0.5 * (a + c) - torch.sqrt((0.5 * (a - c)) ** 2 + b * b)
         if bool((minor < -1e-6 * scale).any()) or bool((a < 0).any()) or bool((c < 0).any()):
             raise RiskInputError("covariances must be positive semi-definite")
-
-    return MixtureInputs(
-        positions=(pos.to(torch.float64) - origin).to(dtype),
-        means=(mu_active.to(torch.float64) - origin).to(dtype),
-        covariances=cov_active.to(dtype),
-        weights=w[active].to(dtype),
-        agent=agent_index,
-        radius=rad.to(dtype)[agent_index],
-        agent_radius=rad.to(dtype),
-        num_agents=n_o,
-        origin=origin,
-    )
+    return (mu_active.to(torch.float64), cov_active.to(dtype), w[active].to(dtype), agent_index, rad.to(dtype),
+            n_o)
 
 
 def combine_agents(agent_probability: torch.Tensor) -> torch.Tensor:
