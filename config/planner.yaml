@@ -55,10 +55,12 @@ cost:
   rotation: 0.5            # per rad/s of |omega|, per step
   risk_soft: 200.0         # omega_soft, times CP, per step
   risk_hard: 1000.0        # omega_hard, per step with CP > sigma
-  risk_strict_steps: null  # sigma a constraint over the first N steps only (null: all T, the paper)
+  risk_strict_steps: 5     # sigma a constraint over the first 5 steps (1 s) only (null: all T, the paper); a risk
+                           # budget over the horizon: circle crossing 15, seeds 1000-1019: 20/20 vs 15/20 (sweep.md)
   risk_tail_hard: 0.0      # per step with CP > sigma beyond risk_strict_steps
-  risk_discount: 1.0       # soft/tail risk of step t weighted by gamma^(t-1) (1: the paper)
-  risk_speed: 0.0          # per (CP x m/s) per strict step: slow where a collision is likely (0: the paper)
+  risk_discount: 0.85      # soft/tail risk of step t weighted by gamma^(t-1) (1: the paper)
+  risk_speed: 200.0        # per (CP x m/s) per strict step: slow where a collision is likely (0: the paper);
+                           # head-on 12, seeds 1000-1019: 20/20 vs 19/20 (docs/results/sweep.md)
   wall_hard: 1000.0        # per step inside the wall margin
   wall_soft: 500.0         # per metre inside the wall margin, per step
   goal_decel: 1.0          # v_ref capped at sqrt(2 * goal_decel * remaining) near the goal, m/s^2

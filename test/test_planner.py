@@ -94,7 +94,10 @@ def test_static_pedestrian_on_path_is_passed_below_threshold():
     planner = corridor_planner()
     log = closed_loop(planner, 45, pedestrians=[[8.0, 0.0]])
     assert max(log["cp_first"]) <= SIGMA
-    assert all(r.diagnostics.cp_max <= SIGMA for r in log["results"][3:])  # applied plans below sigma
+    # applied plans below sigma over the steps where sigma is a constraint (the shipped risk budget: the first
+    # cost.risk_strict_steps; the paper: all T)
+    strict = planner.config["cost"]["risk_strict_steps"] or planner.horizon
+    assert all(float(np.max(r.cp[:strict])) <= SIGMA for r in log["results"][3:])
     assert log["min_distance"] > COMBINED_RADIUS + 0.2
     assert log["states"][-1, 0] > 14.0  # got past
     assert abs(log["states"][-1, 1]) < 0.5  # and back to the centreline
@@ -197,8 +200,15 @@ def test_nan_agent_is_dropped_and_counted():
     assert result.diagnostics.dropped_agents == 1 and np.all(np.isfinite(result.command))
 
 
+#: The paper's risk form (config/planner_paper.yaml): sigma a constraint at every step, no discount or speed term.
+PAPER_RISK = {"risk_strict_steps": None, "risk_discount": 1.0, "risk_speed": 0.0}
+
+
 def test_start_above_threshold_minimises_risk():
-    planner = corridor_planner()
+    # The paper's form minimises the number of steps over sigma over the whole horizon. (The shipped risk budget
+    # counts them over the first risk_strict_steps only and charges speed near likely collisions: with a
+    # pedestrian 0.7 m ahead it brakes, see the next test.)
+    planner = corridor_planner(cost=PAPER_RISK)
     state = np.array([0.0, 0.0, 0.0, 0.5, 0.0])
     prediction = cv_prediction(0.0, [[0.7, 0.0]], [[0.0, 0.0]])  # a pedestrian right in front
     for _ in range(3):
@@ -216,6 +226,20 @@ def test_start_above_threshold_minimises_risk():
     brake_cp = joint_collision_probability(brake_xy, m.means, m.covariances, m.weights, m.radii + 0.3)[0].numpy()
     assert diag.steps_over_threshold < int((brake_cp > SIGMA).sum())
     assert result.cp.sum() < brake_cp.sum()
+
+
+def test_start_above_threshold_with_the_risk_budget_never_closes_in():
+    planner = corridor_planner()
+    assert planner.config["cost"]["risk_strict_steps"] == 5
+    state = np.array([0.0, 0.0, 0.0, 0.5, 0.0])
+    prediction = cv_prediction(0.0, [[0.7, 0.0]], [[0.0, 0.0]])  # a pedestrian right in front
+    for _ in range(3):
+        result = planner.plan(state, prediction, 0.0)
+    assert np.all(np.isfinite(result.command))
+    assert result.diagnostics.samples_over_threshold == result.diagnostics.num_samples
+    assert result.command[0] <= state[3]  # no faster towards the person
+    distance = np.linalg.norm(result.states[1:6, :2] - np.array([0.7, 0.0]), axis=1)
+    assert distance.min() >= 0.7 - 0.15  # over the strict steps it keeps (about) its distance
 
 
 def test_goal_reached_stale_prediction_and_bad_state():

@@ -4,15 +4,25 @@ from __future__ import annotations
 
 import torch
 
+from dra_mppi_ros.configuration import load_yaml
 from dra_mppi_ros.planning.config import COST_SCHEMA
 from dra_mppi_ros.planning.costs import risk_cost
 from dra_mppi_ros.planning.critics import risk_profile_cost
+from dra_mppi_ros.simulation.config_files import config_path
 
 
 def weights(**changes):
-    w = COST_SCHEMA.defaults()
+    """The paper configuration's cost weights (config/planner_paper.yaml) with ``changes``."""
+    w = COST_SCHEMA.validate(load_yaml(config_path("planner_paper.yaml"))["cost"])
     w.update(changes)
     return w
+
+
+def test_shipped_defaults_are_the_risk_budget():
+    shipped = COST_SCHEMA.defaults()
+    assert (shipped["risk_strict_steps"], shipped["risk_discount"], shipped["risk_speed"]) == (5, 0.85, 200.0)
+    paper = weights()
+    assert (paper["risk_strict_steps"], paper["risk_discount"], paper["risk_speed"]) == (None, 1.0, 0.0)
 
 
 def test_defaults_are_the_paper_form():
@@ -48,4 +58,4 @@ def test_risk_speed_charges_speed_where_collisions_are_likely():
     speed = torch.tensor([[2.0, 1.0, 2.0, 2.0]])
     assert torch.allclose(risk_speed_cost(cp, speed, weights()), torch.tensor([0.3 + 1.0]))
     assert torch.allclose(risk_speed_cost(cp, speed, weights(risk_strict_steps=2)), torch.tensor([0.3]))
-    assert COST_SCHEMA.defaults()["risk_speed"] == 0.0  # the paper's critic has no such term
+    assert weights()["risk_speed"] == 0.0  # the paper's critic has no such term

@@ -77,14 +77,14 @@ COST_SCHEMA = Schema(
         "rotation": Field("float", 0.5, "weight of |omega| per step [s/rad]", minimum=0.0),
         "risk_soft": Field("float", 200.0, "weight of the collision probability per step (omega_soft)", minimum=0.0),
         "risk_hard": Field("float", 1000.0, "cost per step with CP above the threshold (omega_hard)", minimum=0.0),
-        "risk_strict_steps": Field("int", None, "the CP threshold is a constraint (risk_hard, violation flag) over the "
+        "risk_strict_steps": Field("int", 5, "the CP threshold is a constraint (risk_hard, violation flag) over the "
                                    "first this many steps only; later steps pay risk_tail_hard (null: every step, "
                                    "the paper)", nullable=True, minimum=0),
         "risk_tail_hard": Field("float", 0.0, "cost per step with CP above the threshold beyond risk_strict_steps",
                                 minimum=0.0),
-        "risk_discount": Field("float", 1.0, "soft and tail risk of step t weighted by risk_discount^(t-1) (1: the "
+        "risk_discount": Field("float", 0.85, "soft and tail risk of step t weighted by risk_discount^(t-1) (1: the "
                                "paper)", minimum=0.0, maximum=1.0),
-        "risk_speed": Field("float", 0.0, "weight of sum_t CP_t |v_t| over the strict steps [s/m]: slow where a "
+        "risk_speed": Field("float", 200.0, "weight of sum_t CP_t |v_t| over the strict steps [s/m]: slow where a "
                             "collision is likely (0: the paper)", minimum=0.0),
         "wall_hard": Field("float", 1000.0, "cost per step closer to a wall than the margin", minimum=0.0),
         "wall_soft": Field("float", 500.0, "cost per metre of wall-margin violation per step", minimum=0.0),
