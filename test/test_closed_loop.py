@@ -14,9 +14,9 @@ import pytest
 import torch
 from rosbags.rosbag1 import Reader
 
+from dra_mppi_ros.configuration import config_path
 from dra_mppi_ros.recording import EVALUATION_TOPICS, project_typestore
 from dra_mppi_ros.simulation.closed_loop import run_episode
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.scenario import Scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

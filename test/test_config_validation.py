@@ -14,9 +14,8 @@ import numpy as np
 import pytest
 import yaml
 
-from dra_mppi_ros.configuration import ConfigError, load_validated, load_yaml
+from dra_mppi_ros.configuration import ConfigError, config_path, load_validated, load_yaml
 from dra_mppi_ros.planning.config import PLANNER_SCHEMA
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.crowd import Crowd
 from dra_mppi_ros.simulation.scenario import Scenario
 

@@ -12,9 +12,8 @@ import copy
 import pytest
 import torch
 
-from dra_mppi_ros.configuration import load_yaml
+from dra_mppi_ros.configuration import config_path, load_yaml
 from dra_mppi_ros.simulation.closed_loop import run_episode
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.scenario import Scenario
 
 

@@ -9,9 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from dra_mppi_ros.configuration import ConfigError, load_yaml
+from dra_mppi_ros.configuration import ConfigError, config_path, load_yaml
 from dra_mppi_ros.simulation.closed_loop import planner_config_for, run_episode
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.corridor import Corridor
 from dra_mppi_ros.simulation.crowd import Crowd
 from dra_mppi_ros.simulation.scenario import Scenario

@@ -25,11 +25,11 @@ import time
 import pytest
 import yaml
 
+from dra_mppi_ros.configuration import config_path
 from dra_mppi_ros.experiments import campaign as experiments
+from dra_mppi_ros.experiments import runner
 from dra_mppi_ros.experiments import score_bags as cli
 from dra_mppi_ros.experiments.backends import BackendError, FileData, RayBackend
-from dra_mppi_ros.simulation import runner
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.scenario import Scenario
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("ray") is None,

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import torch
 
-from dra_mppi_ros.configuration import load_yaml
+from dra_mppi_ros.configuration import config_path, load_yaml
 from dra_mppi_ros.planning.config import COST_SCHEMA
 from dra_mppi_ros.planning.costs import risk_cost
 from dra_mppi_ros.planning.critics import risk_profile_cost
-from dra_mppi_ros.simulation.config_files import config_path
 
 
 def weights(**changes):

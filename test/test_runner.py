@@ -8,8 +8,9 @@ import os
 import pytest
 import yaml
 
-from dra_mppi_ros.simulation import closed_loop, runner
-from dra_mppi_ros.simulation.config_files import config_path
+from dra_mppi_ros.configuration import config_path
+from dra_mppi_ros.experiments import runner
+from dra_mppi_ros.simulation import closed_loop
 from dra_mppi_ros.simulation.scenario import Scenario
 
 

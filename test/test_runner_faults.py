@@ -16,12 +16,13 @@ import numpy as np
 import pytest
 import yaml
 
+from dra_mppi_ros.configuration import config_path
 from dra_mppi_ros.evaluation import SCORING_SCHEMA, score_bag
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
 from dra_mppi_ros.experiments import campaign as experiments
+from dra_mppi_ros.experiments import runner
 from dra_mppi_ros.recording import EVALUATION_TOPICS
-from dra_mppi_ros.simulation import closed_loop, runner, world
-from dra_mppi_ros.simulation.config_files import config_path
+from dra_mppi_ros.simulation import closed_loop, world
 from dra_mppi_ros.simulation.scenario import Scenario
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -35,7 +36,8 @@ SITECUSTOMIZE = textwrap.dedent('''
     import os
     if os.environ.get("SLOW_FROM") is not None:
         import time
-        from dra_mppi_ros.simulation import runner, world
+        from dra_mppi_ros.experiments import runner
+        from dra_mppi_ros.simulation import world
 
         state = {"index": -1, "steps": 0}
         run_episode, advance = runner.run_episode, world.SimulatedWorld.advance

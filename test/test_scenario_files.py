@@ -8,9 +8,8 @@ import os
 import numpy as np
 import pytest
 
-from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.configuration import ConfigError, config_path
 from dra_mppi_ros.prediction import PREDICTOR_NAMES
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.scenario import Scenario
 
 SCENARIOS = {

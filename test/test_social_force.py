@@ -89,8 +89,7 @@ def test_parameters_reject_unknown_keys_and_bad_values():
 
 
 def test_simulator_yaml_is_the_schema_defaults():
-    from dra_mppi_ros.configuration import load_validated
-    from dra_mppi_ros.simulation.config_files import config_path
+    from dra_mppi_ros.configuration import config_path, load_validated
 
     assert load_validated(config_path("simulator.yaml"), SIMULATOR_SCHEMA) == SIMULATOR_SCHEMA.defaults()
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from dra_mppi_ros.configuration import config_path
 from dra_mppi_ros.simulation.closed_loop import planner_config_for, simulator_config_for
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.crowd import Crowd
 from dra_mppi_ros.simulation.scenario import Scenario
 

@@ -10,9 +10,8 @@ import os
 import pytest
 import yaml
 
-from dra_mppi_ros.configuration import load_yaml
+from dra_mppi_ros.configuration import config_path, load_yaml
 from dra_mppi_ros.experiments import sweep
-from dra_mppi_ros.simulation.config_files import config_path
 
 
 def test_wilson_interval_matches_known_values():

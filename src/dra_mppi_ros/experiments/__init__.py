@@ -11,8 +11,8 @@ Where the tasks of a campaign run (one run, or one bag to score, per task):
   with its retries, and the ``--backend`` / ``--address`` / ``--shared-out`` options;
 - :mod:`.scoring`: scoring bags on a backend (``score_bags --backend ray``).
 
-The runs themselves are :class:`dra_mppi_ros.simulation.runner.RunWork`; the campaign loop that logs their
-outcomes is :func:`dra_mppi_ros.simulation.runner.run_tasks`.
+The runs themselves are :class:`dra_mppi_ros.experiments.runner.RunWork`; the campaign loop that logs their
+outcomes is :func:`dra_mppi_ros.experiments.runner.run_tasks`.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ outstanding task and stops what runs them) and ``close()``:
   started with ``jobs`` CPUs; ``ray`` is imported only here, so the package works without it.
 
 :func:`drive` submits tasks (at most twice the backend's slots at a time), retries a failed attempt once and
-yields each task's final result as it completes; :func:`dra_mppi_ros.simulation.runner.run_tasks` (runs) and
+yields each task's final result as it completes; :func:`dra_mppi_ros.experiments.runner.run_tasks` (runs) and
 :func:`dra_mppi_ros.experiments.scoring.score_bags_on` (scoring) are built on it.
 """
 

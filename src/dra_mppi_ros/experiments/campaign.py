@@ -1,12 +1,12 @@
 """``run_paper_experiments``: the paper's comparison (Tables I and II) with one command (``make experiments``).
 
 1. Runs ``runs`` headless closed-loop episodes per scenario x planner through the runner
-   (:func:`dra_mppi_ros.simulation.runner.run_task`, one bag per run), all configurations in one pool of
+   (:func:`dra_mppi_ros.experiments.runner.run_task`, one bag per run), all configurations in one pool of
    ``jobs`` processes, interleaved by run index so that a partial set covers every configuration evenly.
    It prints a time estimate first and shows a progress bar. ``--backend ray`` (``--address``, ``--shared-out``)
    runs them, and the scoring of step 2, as Ray tasks (:mod:`dra_mppi_ros.experiments.backends`). Each outcome
    is appended to ``OUT/<scenario>/outcomes.jsonl`` as its run finishes
-   (:class:`~dra_mppi_ros.simulation.runner.OutcomeLog`); Ctrl-C stops with ``interrupted: N of M runs
+   (:class:`~dra_mppi_ros.experiments.runner.OutcomeLog`); Ctrl-C stops with ``interrupted: N of M runs
    finished, ...`` (exit status 130). ``--skip-existing`` resumes: every bag already there is scored first, a
    bag the scorer accepts is reused (its score is the one reported), any other (truncated, unfinished, a time
    reset, ...) is renamed ``*.bag.rejected`` and its run is run again.
@@ -49,9 +49,7 @@ from dra_mppi_ros.evaluation.tables import (
     summary_csv,
 )
 from dra_mppi_ros.experiments.backends import BackendError, add_backend_arguments, backend_from_args
-from dra_mppi_ros.experiments.scoring import score_bags_on
-from dra_mppi_ros.output_paths import OutputPathError, check_output_dir, check_output_file
-from dra_mppi_ros.simulation.runner import (
+from dra_mppi_ros.experiments.runner import (
     INTERRUPTED_STATUS,
     Interrupted,
     OutcomeLog,
@@ -59,6 +57,8 @@ from dra_mppi_ros.simulation.runner import (
     run_tasks,
     task_configs,
 )
+from dra_mppi_ros.experiments.scoring import score_bags_on
+from dra_mppi_ros.output_paths import OutputPathError, check_output_dir, check_output_file
 from dra_mppi_ros.simulation.scenario import Scenario
 
 EXPERIMENTS_SCHEMA = Schema(
@@ -124,7 +124,7 @@ def check_existing(paths: Sequence[str], scoring_config: Dict[str, Any], jobs: i
 
 
 def bag_path(out: str, scenario: str, planner: str, index: int) -> str:
-    from dra_mppi_ros.simulation.runner import bag_name
+    from dra_mppi_ros.experiments.runner import bag_name
 
     return os.path.join(out, scenario, bag_name(scenario, planner, index))
 
@@ -135,7 +135,7 @@ REJECTED_SUFFIX = ".rejected"
 
 def campaign_tasks(scenarios: Sequence[Tuple[str, Scenario]], planners: Sequence[str], runs: int, out: str,
                    seed: Optional[int], planner_config: str) -> List[Dict[str, Any]]:
-    """Every run of the campaign as a :func:`dra_mppi_ros.simulation.runner.run_task` dict, ordered by run
+    """Every run of the campaign as a :func:`dra_mppi_ros.experiments.runner.run_task` dict, ordered by run
     index, then scenario, then planner. Every configuration travels with the task as data."""
     tasks = []
     configs = task_configs(planner_config)
@@ -160,7 +160,7 @@ def plan_tasks(
     existing: Optional[Dict[str, RunScore]] = None,
 ) -> Tuple[List[Dict[str, Any]], List[str], int]:
     """(tasks to run, every expected bag path, number skipped). Tasks are ordered by run index, then
-    scenario, then planner; their fields are those of :func:`dra_mppi_ros.simulation.runner.run_task`.
+    scenario, then planner; their fields are those of :func:`dra_mppi_ros.experiments.runner.run_task`.
 
     With ``skip_existing`` a run is skipped when its bag scores: ``existing`` holds the scorer's rows of the
     bags there (:func:`check_existing`; computed here in this process when None). A bag the scorer rejects is

@@ -17,7 +17,7 @@ Runs: configuration ``c`` x scenario ``s`` x run ``i`` uses seed ``--seed + i`` 
 configuration: paired comparisons) and writes ``OUT/<c>/<s>/<s>_<planner>_<i>.bag``, where ``<c>`` spells the
 values (``cost.risk_soft=20__robot.v_max=2.0``). Every run of the sweep goes to one campaign backend
 (:mod:`dra_mppi_ros.experiments.backends`: the local pool of ``--jobs`` processes, or ``--backend ray``) through
-:func:`dra_mppi_ros.simulation.runner.run_tasks` (tqdm progress, outcome logs, one retry); a bag already there
+:func:`dra_mppi_ros.experiments.runner.run_tasks` (tqdm progress, outcome logs, one retry); a bag already there
 under its final name is not run again, so an interrupted sweep resumes. The bags are then scored by the
 project's scorer (:func:`dra_mppi_ros.experiments.scoring.score_bags_on`, the same backend).
 
@@ -228,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def scenario_file(name: str) -> str:
-    from dra_mppi_ros.simulation.config_files import config_path
+    from dra_mppi_ros.configuration import config_path
 
     if os.path.isfile(name):
         return name
@@ -242,10 +242,7 @@ def scenario_file(name: str) -> str:
 
 def run_sweep(args: argparse.Namespace) -> int:
     from dra_mppi_ros.evaluation.config import load_scoring_config
-    from dra_mppi_ros.experiments.scoring import score_bags_on
-    from dra_mppi_ros.planning import planner_names
-    from dra_mppi_ros.simulation.closed_loop import planner_config_for
-    from dra_mppi_ros.simulation.runner import (
+    from dra_mppi_ros.experiments.runner import (
         Interrupted,
         OutcomeLog,
         bag_name,
@@ -253,6 +250,9 @@ def run_sweep(args: argparse.Namespace) -> int:
         run_tasks,
         task_configs,
     )
+    from dra_mppi_ros.experiments.scoring import score_bags_on
+    from dra_mppi_ros.planning import planner_names
+    from dra_mppi_ros.simulation.closed_loop import planner_config_for
     from dra_mppi_ros.simulation.scenario import Scenario
 
     if args.runs < 1 or args.jobs < 1 or args.seed < 0:

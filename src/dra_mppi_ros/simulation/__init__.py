@@ -10,7 +10,8 @@ Modules (imported explicitly; this package imports nothing, so ``simulation.scen
 - :mod:`.perception`: simulated detector, tracker + predictor pipeline;
 - :mod:`.closed_loop`: :func:`~.closed_loop.run_episode` -> :class:`~.closed_loop.EpisodeOutcome`, one run
   recorded as a bag;
-- :mod:`.runner`: the ``run_experiments`` CLI (``benchmark_simulation`` is :mod:`dra_mppi_ros.bench.simulation`).
+- the ``run_experiments`` CLI is :mod:`dra_mppi_ros.experiments.runner`
+  (``benchmark_simulation``: :mod:`dra_mppi_ros.bench.simulation`).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ there themselves). A task carries the scenario and every configuration as data, 
 installed package. A tqdm bar shows progress (done, running, failed, ETA). A run that raises, or whose worker
 dies, is tried once more; if that fails too, it is recorded as failed: its error and traceback are appended to
 ``OUT/failures.log`` (each failed attempt is), its partial bag is renamed ``*.bag.failed``, and the other runs
-go on. Each run's outcome (see :class:`~.closed_loop.EpisodeOutcome`) is appended to
+go on. Each run's outcome (see :class:`~dra_mppi_ros.simulation.closed_loop.EpisodeOutcome`) is appended to
 ``OUT/<scenario>_<planner>_outcomes.jsonl`` as the run finishes, flushed and fsync'ed, so a killed campaign
 loses no finished run; at the end the file holds one line per run index, sorted. One summary line is printed at
 the end. Ctrl-C stops the workers (Ray: cancels the outstanding tasks) and prints
@@ -34,7 +34,7 @@ import tempfile
 import traceback
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
-from dra_mppi_ros.configuration import ConfigError, load_yaml
+from dra_mppi_ros.configuration import ConfigError, config_path, load_yaml
 from dra_mppi_ros.experiments.backends import (
     RETRIES,
     BackendError,
@@ -49,7 +49,6 @@ from dra_mppi_ros.output_paths import OutputPathError, check_output_dir
 from dra_mppi_ros.planning import planner_names
 from dra_mppi_ros.recording.writer import ACTIVE_SUFFIX
 from dra_mppi_ros.simulation.closed_loop import EpisodeOutcome, planner_config_for, run_episode
-from dra_mppi_ros.simulation.config_files import config_path
 from dra_mppi_ros.simulation.scenario import Scenario
 
 #: A failed run's partial bag.
