@@ -7,7 +7,7 @@
 runs: 100                    # runs per scenario x planner (paper: 100)
 seed: null                   # base seed, run i uses seed + i; null: each scenario's own seed
 jobs: 2                      # parallel run processes (0: one per CPU)
-planners: [dra_mppi, vanilla_mppi]
+planners: [dra_mppi, vanilla_mppi, sh_mpc, frenet]   # the paper's four (Tables I and II)
 scenarios:                   # Table I: 4, 8, 12 pedestrians uni-modal; Table II: 8 pedestrians multi-modal
   - scenarios/corridor_4_unimodal.yaml
   - scenarios/corridor_8_unimodal.yaml

@@ -16,7 +16,7 @@ from dra_mppi_ros.evaluation.metrics import FIELDS, RunScore
 from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS
 
 #: How planners are named in tables and plots (others appear under their config name).
-METHOD_LABELS = {"dra_mppi": "DRA-MPPI", "vanilla_mppi": "Vanilla MPPI"}
+METHOD_LABELS = {"dra_mppi": "DRA-MPPI", "vanilla_mppi": "Vanilla MPPI", "sh_mpc": "SH-MPC", "frenet": "Frenét"}
 
 #: Table titles per pedestrian model, as the paper's captions.
 MODEL_TITLES = {
