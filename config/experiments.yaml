@@ -17,5 +17,5 @@ planner_config: null         # planner YAML; null: config/planner.yaml
 out: results/bags            # bags: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)
 results: RESULTS.md          # the report (tables, figures, commit, machine, date)
 plots: docs/results          # box plots and CSV tables referenced from the report (committed)
-seconds_per_run: 4.0         # one run's wall time in one process (measured here: 3.2 s mean over the 8 configurations), for the first estimate
+seconds_per_run: 9.0         # one run's wall time in one process (measured here: 9.2 s mean over the 16 configurations, 4 planners), for the first estimate
 clear_margin: 10.0           # "clearly higher" success rate in the report's checks: at least this many points

@@ -67,7 +67,7 @@ EXPERIMENTS_SCHEMA = Schema(
         "seed": Field("int", None, "base seed, run i uses seed + i; null: each scenario's seed", minimum=0,
                       nullable=True),
         "jobs": Field("int", 2, "parallel run processes (0: one per CPU)", minimum=0),
-        "planners": Field("list", ["dra_mppi", "vanilla_mppi"], "planner variants", item="str"),
+        "planners": Field("list", ["dra_mppi", "vanilla_mppi", "sh_mpc", "frenet"], "registered planners", item="str"),
         "scenarios": Field("list", [
             "scenarios/corridor_4_unimodal.yaml", "scenarios/corridor_8_unimodal.yaml",
             "scenarios/corridor_12_unimodal.yaml", "scenarios/corridor_8_multimodal.yaml",
@@ -76,7 +76,7 @@ EXPERIMENTS_SCHEMA = Schema(
         "out": Field("str", "results/bags", "bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag"),
         "results": Field("str", "RESULTS.md", "the report"),
         "plots": Field("str", "docs/results", "box plots and CSV tables referenced from the report"),
-        "seconds_per_run": Field("float", 4.0, "one run's wall time in one process, for the first estimate",
+        "seconds_per_run": Field("float", 9.0, "one run's wall time in one process, for the first estimate",
                                  minimum=0.0),
         "clear_margin": Field("float", 10.0, "'clearly higher' success rate in the checks (points)", minimum=0.0),
     }
