@@ -54,3 +54,26 @@ def closed_loop(planner, steps, pedestrians=(), velocities=None, v0=0.0):
         log["states"].append(state.copy())
     log["states"] = np.array(log["states"])
     return log
+
+
+# -- the behaviours every planner must show (the same assertions for MPPI, SH-MPC and the Frenet planner) --------
+def head_on_pedestrian_is_avoided(planner):
+    """A pedestrian walking at 1.3 m/s straight at the robot (at 2 m/s): passed with clearance, CP below sigma."""
+    log = closed_loop(planner, 40, pedestrians=[[15.0, 0.1]], velocities=[[-1.3, 0.0]], v0=2.0)
+    assert log["min_distance"] > COMBINED_RADIUS + 0.2
+    assert max(log["cp_first"]) <= SIGMA
+    assert log["states"][-1, 0] > 15.0
+    return log
+
+
+def boxed_in_it_brakes(planner):
+    """A line of pedestrians across the corridor 6 m ahead: the robot stops short of it, below sigma."""
+    ys = np.arange(-2.7, 2.8, 0.6)
+    wall = np.stack([np.full(len(ys), 6.0), ys], axis=1)
+    log = closed_loop(planner, 40, pedestrians=wall, v0=2.0)
+    assert log["states"][-1, 3] < 0.25
+    assert np.abs(log["states"][-5:, 3]).max() < 0.3
+    assert log["min_distance"] > COMBINED_RADIUS + 0.3
+    assert log["states"][:, 0].max() < 6.0 - COMBINED_RADIUS
+    assert max(log["cp_first"]) <= SIGMA
+    return log

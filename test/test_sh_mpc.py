@@ -8,7 +8,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from planner_scenes import COMBINED_RADIUS, SIGMA, closed_loop, corridor_planner, cv_prediction
+from planner_scenes import (
+    COMBINED_RADIUS,
+    SIGMA,
+    boxed_in_it_brakes,
+    closed_loop,
+    corridor_planner,
+    cv_prediction,
+    head_on_pedestrian_is_avoided,
+)
 
 from dra_mppi_ros.planning import STATUS_BRAKING, STATUS_OK
 from dra_mppi_ros.planning.config import validate_planner_config
@@ -47,21 +55,11 @@ def test_static_pedestrian_on_path_is_passed_below_threshold():
 
 
 def test_head_on_pedestrian_is_avoided():
-    log = closed_loop(sh_mpc(), 40, pedestrians=[[15.0, 0.1]], velocities=[[-1.3, 0.0]], v0=2.0)
-    assert log["min_distance"] > COMBINED_RADIUS + 0.2
-    assert max(log["cp_first"]) <= SIGMA
-    assert log["states"][-1, 0] > 15.0
+    head_on_pedestrian_is_avoided(sh_mpc())
 
 
 def test_boxed_in_by_pedestrians_it_brakes():
-    ys = np.arange(-2.7, 2.8, 0.6)
-    wall = np.stack([np.full(len(ys), 6.0), ys], axis=1)  # a line of pedestrians across the corridor
-    log = closed_loop(sh_mpc(), 40, pedestrians=wall, v0=2.0)
-    assert log["states"][-1, 3] < 0.25
-    assert np.abs(log["states"][-5:, 3]).max() < 0.3
-    assert log["min_distance"] > COMBINED_RADIUS + 0.3
-    assert log["states"][:, 0].max() < 6.0 - COMBINED_RADIUS
-    assert max(log["cp_first"]) <= SIGMA
+    log = boxed_in_it_brakes(sh_mpc())
     assert all(r.diagnostics.cp_max <= SIGMA for r in log["results"][5:])
 
 

@@ -164,3 +164,14 @@ def check_state(state: Sequence[float]) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError("robot state must be finite, got %s" % (arr.tolist(),))
     return arr
+
+
+def check_plan_inputs(state: Sequence[float], prediction, now: float):
+    """``(state [5], now)`` checked as every planner's ``plan`` takes them: ``ValueError`` for a bad state or a
+    non-finite time, ``TypeError`` for a prediction that is neither a :class:`MixturePrediction` nor None."""
+    state, now = check_state(state), float(now)
+    if not np.isfinite(now):
+        raise ValueError("plan: now must be a finite time [s], got %r" % (now,))
+    if prediction is not None and not isinstance(prediction, MixturePrediction):
+        raise TypeError("plan: prediction must be a MixturePrediction or None, got %s" % type(prediction).__name__)
+    return state, now

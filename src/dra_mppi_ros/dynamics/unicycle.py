@@ -288,6 +288,11 @@ class UnicycleModel:
         w = np.sign(w0) * np.maximum(abs(w0) - lim.alpha_max * t, 0.0)
         return np.stack((np.diff(v) / dt, np.diff(w) / dt), axis=-1)
 
+    def brake_command(self, state: ArrayLike, dt: float) -> np.ndarray:
+        """Velocity set-point ``[v, omega]`` after one step of ``dt`` braking towards zero as fast as allowed."""
+        state = np.asarray(state, dtype=float).reshape(5)
+        return self.step(state, self.brake_controls(state, 1, dt)[0], dt)[[STATE_V, STATE_OMEGA]]
+
 
 def _integrate(start: torch.Tensor, increments: torch.Tensor) -> torch.Tensor:
     """``[K]`` start values and ``[K, T]`` increments -> ``[K, T+1]`` running sums beginning at ``start``."""

@@ -38,7 +38,7 @@ from dra_mppi_ros.planning.result import (
 from dra_mppi_ros.planning.status import step_status
 from dra_mppi_ros.planning.tuning import LiveTuning
 from dra_mppi_ros.sampling import HaltonSplineNoise
-from dra_mppi_ros.types import STATE_OMEGA, STATE_V, MixturePrediction, check_state
+from dra_mppi_ros.types import STATE_OMEGA, STATE_V, MixturePrediction, check_plan_inputs, check_state
 from dra_mppi_ros.validity import DROPPED, UNSAFE, check_prediction, report_repairs
 
 #: ``critics(config, device, dtype, previous) -> (critics, estimator name, plan estimator name)``; ``previous``:
@@ -125,20 +125,14 @@ class MppiPlanner(LiveTuning):
 
     def brake_command(self, state: Sequence[float]) -> np.ndarray:
         """Velocity set-point [2] after one step of braking towards zero at the largest deceleration."""
-        state = check_state(state)
-        control = self.model.brake_controls(state, 1, self.dt)[0]
-        return self.model.step(state, control, self.dt)[[STATE_V, STATE_OMEGA]]
+        return self.model.brake_command(check_state(state), self.dt)
 
     # ------------------------------------------------------------------ the step
     def plan(self, state: Sequence[float], prediction: Optional[MixturePrediction] = None,
              now: float = 0.0) -> PlanResult:
         """Plan from ``state`` [5] = [x, y, psi, v, omega] given the agents' ``prediction`` at time ``now`` [s]."""
         start = time.perf_counter()
-        state, now = check_state(state), float(now)
-        if not np.isfinite(now):
-            raise ValueError("plan: now must be a finite time [s], got %r" % (now,))
-        if prediction is not None and not isinstance(prediction, MixturePrediction):
-            raise TypeError("plan: prediction must be a MixturePrediction or None, got %s" % type(prediction).__name__)
+        state, now = check_plan_inputs(state, prediction, now)
         result = self._plan(state, prediction, now, start)
         result.diagnostics.stamp = now
         return result
