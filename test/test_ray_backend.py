@@ -325,6 +325,8 @@ def test_ctrl_c_cancels_the_outstanding_tasks_with_one_line_and_status_130(clust
 
     watcher = threading.Thread(target=interrupt_after_the_first_outcome, daemon=True)
     capfd.readouterr()
+    # Ctrl-C as in a terminal, whatever an earlier test (or a library it loaded) left SIGINT set to
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     watcher.start()
     try:
         code = runner.main(campaign_args(short_scenario, out, 3, SEED, "--backend", "ray", "--address",
@@ -332,8 +334,9 @@ def test_ctrl_c_cancels_the_outstanding_tasks_with_one_line_and_status_130(clust
     finally:
         watcher.join(timeout=130)
         cluster.clear_faults()
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
     err = capfd.readouterr().err
-    assert code == 130
+    assert code == 130, "SIGINT was %r before the test" % (previous,)
     assert err.strip().splitlines() == ["run_experiments: interrupted: 1 of 3 runs finished, outcomes in %s"
                                         % (out / OUTCOMES)], err
     assert [r["index"] for r in rows(out / OUTCOMES)] == [0]

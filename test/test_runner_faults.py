@@ -77,7 +77,13 @@ def start_campaign(tmp_path, scenario_file, out, jobs):
                "--planner", "vanilla_mppi", "--runs", "3", "--seed", "5", "--out", str(out), "--jobs", str(jobs),
                "--quiet"]
     return subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_default_sigint)
+
+
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT as in a terminal (an ignored signal would stay ignored across exec,
+    whatever an earlier test or library left in this process), so Python installs its KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def wait_for_outcome_line(process, log, timeout=90.0):
