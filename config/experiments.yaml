@@ -1,7 +1,7 @@
 # The paper's comparison (Tables I and II) reproduced by scripts/run_paper_experiments (make experiments).
 # Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign). Paths relative to the working
 # directory, except scenarios and planner_config, which are looked up in config/ when not found there.
-# The stress suite and the open-space scenarios (issue 12) are a second campaign, config/experiments_stress.yaml
+# The stress suite and the open-space scenarios are a second campaign, config/experiments_stress.yaml
 # (30 runs per cell, seeds 5000+), so that this one stays the paper's and `make experiments` stays feasible:
 #   make experiments ARGS="--config config/experiments_stress.yaml"
 runs: 100                    # runs per scenario x planner (paper: 100)

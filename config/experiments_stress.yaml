@@ -1,4 +1,4 @@
-# The stress suite and the open-space scenarios of issue 12, beside the paper's four (config/experiments.yaml):
+# The stress suite (head-on, dense, fast, oblivious, narrow, multimodal) and the open-space scenarios, beside the paper's four (config/experiments.yaml):
 #   scripts/run_paper_experiments --config config/experiments_stress.yaml [--runs 100]
 #   make experiments ARGS="--config config/experiments_stress.yaml"
 # Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign). 30 runs per cell keep it at ~20 min on 2

@@ -1,4 +1,5 @@
-# The paper configuration: DRA-MPPI as config/planner.yaml was up to issue 12, the weights RESULTS.md's paper
+# The paper configuration: DRA-MPPI with sigma a constraint at every horizon step and the linear overspeed
+# penalty (config/planner.yaml before the risk budget), the weights RESULTS.md's paper
 # tables were first produced with (run_experiments --planner-config planner_paper.yaml reproduces that row).
 # Validated by dra_mppi_ros.planning.config.PLANNER_SCHEMA; unknown keys are errors.
 # Paper values: K=400, T=20, dt=0.2 s, N_mc=20000, sigma=0.05, v_ref=2 m/s, eta in [5, 10].

@@ -1,4 +1,4 @@
-"""Free-space cruise (issue 12): with robot.v_max = v_ref the robot cruises at v_ref.
+"""Free-space cruise: with robot.v_max = v_ref the robot cruises at v_ref.
 
 The paper configuration's linear overspeed penalty has a kink at v_max; with v_ref = v_max the weighted average
 of the samples is pulled below v_max (20.5 s on the empty 35 m corridor instead of 18.6 s). The shipped
@@ -44,4 +44,4 @@ def test_cruise_at_v_ref_when_v_max_equals_v_ref():
 
 def test_paper_configuration_keeps_the_old_linear_penalty_and_its_bias():
     assert load_yaml(config_path("planner_paper.yaml"))["cost"]["overspeed_form"] == "linear"
-    assert empty_run("planner_paper.yaml", 2.0) > 20.0  # measured 20.5 s: the bias issue 12 reported
+    assert empty_run("planner_paper.yaml", 2.0) > 20.0  # measured 20.5 s: the bias of the linear overspeed kink

@@ -50,4 +50,4 @@ perception:
 simulator: {}
 planner_overrides:
   robot:
-    v_max: 1.0                # v_ref = v_max (the cruise case of issue 12)
+    v_max: 1.0                # v_ref = v_max: the robot must cruise at v_ref

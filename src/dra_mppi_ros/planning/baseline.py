@@ -10,6 +10,7 @@ Subclasses implement :meth:`BaselinePlanner._step`. Numpy float64 on the CPU.
 
 from __future__ import annotations
 
+import abc
 import math
 import time
 from typing import Any, Dict, Mapping, Optional, Sequence
@@ -35,7 +36,7 @@ from dra_mppi_ros.types import MixturePrediction, check_plan_inputs, check_state
 from dra_mppi_ros.validity import DROPPED, UNSAFE, check_prediction, report_repairs
 
 
-class BaselinePlanner(LiveTuning):
+class BaselinePlanner(LiveTuning, abc.ABC):
     """Common part of the SH-MPC and Frenet planners (see the module docstring)."""
 
     #: registry name, set by the subclass
@@ -141,8 +142,9 @@ class BaselinePlanner(LiveTuning):
                                                                                   checked.summary(DROPPED))
         return result
 
+    @abc.abstractmethod
     def _step(self, state: np.ndarray, agents: PlanningAgents) -> PlanResult:
-        raise NotImplementedError
+        """The planner's own step from a checked state [5] and the prepared agents (each subclass: sh_mpc, frenet)."""
 
     # ------------------------------------------------------------------ helpers for subclasses
     def diagnostics(self, agents: PlanningAgents, **fields: Any) -> PlanDiagnostics:

@@ -3,7 +3,7 @@
 Why. The paper's noise model (:mod:`.noise_model`) gives step i the covariance ``(i + 1) dt^2 s^2 I``; with
 ``s = 0.3`` m/s that is a standard deviation of 0.06 m one step (0.2 s) ahead. Pedestrians of the simulator
 (social force) and real ones deviate much more: the one-step forecast of the pedestrians that collided with the
-robot missed them by 0.1-0.3 m (issue 12), and the scorer's coverage of the paper model's 95 % region on
+robot missed them by 0.1-0.3 m (external measurement), and the scorer's coverage of the paper model's 95 % region on
 the 12-pedestrian corridor (tracker on) is about 80 % at step 1 and 36 % at step 20 (``scripts/score_bags``,
 forecast calibration table). A CP computed from such forecasts is not evidence of safety.
 
