@@ -170,6 +170,19 @@ def _estimator_of(planner: Any) -> Optional[Any]:
     return None
 
 
+def _uncull(planner: Any) -> None:
+    """Every exact estimator of ``planner`` (samples' and plan's) evaluates every entry on the torch path."""
+    from dra_mppi_ros.risk.exact import ExactEstimator
+
+    seen = [_estimator_of(planner), getattr(planner, "plan_estimator", None)]
+    for critic in list(getattr(planner, "critics", ())) + list(getattr(planner, "plan_critics", ())):
+        seen.append(getattr(getattr(critic, "_target", critic), "estimator", None))
+    for estimator in seen:
+        if isinstance(estimator, ExactEstimator):
+            estimator.cull = False
+            estimator._kernel = None
+
+
 def _percentiles(times: Sequence[float]) -> Dict[str, float]:
     arr = np.asarray(times, dtype=float)
     return {
@@ -182,10 +195,14 @@ def _percentiles(times: Sequence[float]) -> Dict[str, float]:
 
 
 def time_planner(config: Dict, agents: int, modes: int, repeats: int, warmup: int, seed: int = 0,
-                 scene: str = "ahead", covariance: str = "iso", phases: bool = False) -> Dict:
+                 scene: str = "ahead", covariance: str = "iso", phases: bool = False, cull: bool = True) -> Dict:
     """Percentiles [ms] of ``repeats`` ``plan`` steps; ``scene`` is ``ahead`` (fixed random crowd ahead) or
-    ``crowd`` (the moving crowd around and ahead, ``covariance`` ``iso`` or ``aniso``)."""
+    ``crowd`` (the moving crowd around and ahead, ``covariance`` ``iso`` or ``aniso``). ``cull=False`` runs
+    the exact estimator without culling and without the compiled kernel (the dense torch path every entry
+    takes, as the estimator did before culling): the reference row of a before/after comparison."""
     planner = make_planner(config)
+    if not cull:
+        _uncull(planner)
     rng = np.random.default_rng(seed)
     horizon, dt = planner.horizon, planner.dt
     state = np.array([0.0, 0.0, 0.0, 2.0 if scene == "ahead" else 1.0, 0.0])
@@ -240,6 +257,7 @@ def time_planner(config: Dict, agents: int, modes: int, repeats: int, warmup: in
         "device": str(planner.device),
         "threads": torch.get_num_threads(),
         "steps": repeats,
+        "cull": bool(cull),
     }
     row.update(_percentiles(times))
     row["agents_used"] = round(counts["agents_used"] / repeats, 1)
@@ -284,6 +302,10 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     parser.add_argument("--horizon", type=int, default=20, help="T (default 20)")
     parser.add_argument("--n-mc", type=int, default=20000, help="Monte Carlo points (default 20000)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    parser.add_argument("--compare-cull", action="store_true",
+                        help="time every dra_mppi exact row twice in the same run: first without culling and "
+                             "without the compiled kernel (cull false: the estimator before culling), then as "
+                             "shipped (cull true)")
     args = parser.parse_args(argv)
     for name in args.planner or ():
         if name not in planner_names():
@@ -336,9 +358,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     repeats = args.repeats if args.repeats is not None else (60 if args.quick else 200 if args.table else 30)
     warmup = 3 if args.quick else args.warmup
     for config, agents, modes, scene, kind in rows(args):
-        row = time_planner(config, agents, modes, repeats, warmup, seed=args.seed, scene=scene, covariance=kind,
-                           phases=args.phases)
-        print(json.dumps(row), flush=True)
+        exact = config.get("planner") == "dra_mppi" and config.get("estimator") in (None, "exact")
+        for cull in ((False, True) if args.compare_cull and exact else (True,)):
+            row = time_planner(config, agents, modes, repeats, warmup, seed=args.seed, scene=scene,
+                               covariance=kind, phases=args.phases, cull=cull)
+            print(json.dumps(row), flush=True)
     return 0
 
 
