@@ -17,7 +17,7 @@ from rosbags.rosbag1 import Reader
 from dra_mppi_ros.configuration import config_path
 from dra_mppi_ros.recording import EVALUATION_TOPICS, project_typestore
 from dra_mppi_ros.simulation.closed_loop import run_episode
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEVEL_SETUP = os.path.join(ROOT, "build", "ws", "devel", "setup.bash")

@@ -8,11 +8,12 @@ import pytest
 from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.simulation.crowd import Crowd
 from dra_mppi_ros.simulation.perception import Perception, SimulatedDetector
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 
 def perception_section(**changes):
-    return dict(Scenario.from_dict({"perception": changes}).data["perception"])
+    """A scenario whose perception section has ``changes``."""
+    return Scenario.from_dict({"perception": changes})
 
 
 def walking_crowd():

@@ -16,8 +16,9 @@ import yaml
 
 from dra_mppi_ros.configuration import ConfigError, config_path, load_validated, load_yaml
 from dra_mppi_ros.planning.config import PLANNER_SCHEMA
+from dra_mppi_ros.simulation.checks import load_scenario
 from dra_mppi_ros.simulation.crowd import Crowd
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 CONFIG_DIR = os.path.dirname(config_path("planner.yaml"))
 SHIPPED = sorted(glob.glob(os.path.join(CONFIG_DIR, "*.yaml")) + glob.glob(os.path.join(CONFIG_DIR, "*", "*.yaml")))
@@ -79,10 +80,10 @@ def test_bad_spawn_layout_is_rejected_at_load_naming_key_and_file(tmp_path):
     path = write_scenario(tmp_path, {"pedestrians": {"spawn": {"wall_clearance": 3.0}}})
     with pytest.raises(ConfigError, match=r"^%s: pedestrians\.spawn\.wall_clearance: 3\.0 leaves no room"
                        % re.escape(path)):
-        Scenario.from_yaml(path)
+        load_scenario(path)
     path = write_scenario(tmp_path, {"pedestrians": {"spawn": {"forward_x": [15.0, 3.0]}}})
     with pytest.raises(ConfigError, match=r"^%s: pedestrians\.spawn\.forward_x: lower bound" % re.escape(path)):
-        Scenario.from_yaml(path)
+        load_scenario(path)
 
 
 # ---- the corridor holds the crowd ----------------------------------------------------------------------------
@@ -124,7 +125,7 @@ def assert_spawn_is_valid(scenario, crowd):
 def test_too_many_pedestrians_are_rejected_at_load_naming_key_bound_and_file(tmp_path):
     path = write_scenario(tmp_path, small(SMALL_CAPACITY + 1))
     with pytest.raises(ConfigError) as info:
-        Scenario.from_yaml(path)
+        load_scenario(path)
     message = str(info.value)
     assert message.startswith(path + ": pedestrians.count: 22 pedestrians do not fit")
     assert "at most 21" in message and "min_separation" in message and "corridor.y_min" in message
@@ -140,7 +141,7 @@ def test_the_papers_corridor_bound_is_met_by_the_spawn():
     # 6 m corridor, lanes y in [-2.4, 2.4]: 5 rows; +x walkers x in [3, 15]: 13 columns = 65 spots, so at
     # forward_fraction 0.5 a crowd of 130 (65 + 65) is the largest; 131 would need 66 +x walkers.
     with pytest.raises(ConfigError, match=r"pedestrians\.count: 131 .* at most 130"):
-        Scenario.from_dict({"pedestrians": {"count": 131}})
+        load_scenario({"pedestrians": {"count": 131}})
     scenario = Scenario.from_dict({"pedestrians": {"count": 130}})
     assert_spawn_is_valid(scenario, Crowd.from_scenario(scenario, rng=0))
 
@@ -149,9 +150,9 @@ def test_robot_clearance_and_forward_fraction_enter_the_bound():
     # All walkers -x (backward_x [5, 9]: 15 spots); with a robot clearance of 6 m from (0, 0) the columns
     # x = 5 (rows y = -1, 0, 1: distances 5.1, 5, 5.1) are excluded too: 12 spots.
     with pytest.raises(ConfigError, match="at most 15"):
-        Scenario.from_dict(small(16, forward_fraction=0.0))
+        load_scenario(small(16, forward_fraction=0.0))
     with pytest.raises(ConfigError, match="at most 12"):
-        Scenario.from_dict(small(13, forward_fraction=0.0, robot_clearance=6.0))
+        load_scenario(small(13, forward_fraction=0.0, robot_clearance=6.0))
     scenario = Scenario.from_dict(small(12, forward_fraction=0.0, robot_clearance=6.0))
     assert_spawn_is_valid(scenario, Crowd.from_scenario(scenario, rng=4))
 
@@ -161,6 +162,19 @@ def test_a_crowd_over_the_bound_is_refused_at_spawn_too():
     data["pedestrians"]["count"] = SMALL_CAPACITY + 5  # bypassing from_dict's validation
     with pytest.raises(ConfigError, match=r"pedestrians\.count: 26 .* at most 21"):
         Crowd.from_scenario(Scenario(data), rng=0)
+
+
+def test_the_crowd_is_the_simulators_to_check_not_the_run_contracts(tmp_path):
+    # A recorded /scenario is read back as it was (the scorer and the robot's nodes do not simulate), so the
+    # contract accepts a crowd that does not fit; everything that simulates loads with load_scenario.
+    over = small(SMALL_CAPACITY + 1)
+    assert Scenario.from_dict(over).data["pedestrians"]["count"] == SMALL_CAPACITY + 1
+    with pytest.raises(ConfigError, match=r"pedestrians\.count: 22 .* at most 21"):
+        load_scenario(over)
+    with pytest.raises(ConfigError, match=r"^%s: simulator\.gamma: -1\.0 is below" % re.escape(write_scenario(tmp_path, {
+            "simulator": {"gamma": -1.0}}))):
+        load_scenario(str(tmp_path / "scenario.yaml"))
+    assert load_scenario(Scenario.from_dict(small(SMALL_CAPACITY))).data["pedestrians"]["count"] == SMALL_CAPACITY
 
 
 # ---- duplicate keys ------------------------------------------------------------------------------------------
@@ -212,7 +226,7 @@ def test_duplicate_keys_in_a_planner_file(tmp_path):
 def test_every_shipped_config_loads_and_rejects_a_duplicated_key(tmp_path, path):
     assert load_yaml(path)
     if os.path.dirname(path) != CONFIG_DIR:
-        Scenario.from_yaml(path)
+        load_scenario(path)  # the contract and the crowd sections
     with open(path) as stream:
         lines = stream.read().splitlines()
     top = next(i for i, text in enumerate(lines) if re.match(r"^\w+:", text))

@@ -10,7 +10,7 @@ import pytest
 from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.simulation.corridor import Corridor
 from dra_mppi_ros.simulation.crowd import Crowd
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 WIDE = Corridor(-1000.0, 1000.0, -1000.0, 1000.0)
 

@@ -14,7 +14,7 @@ import torch
 
 from dra_mppi_ros.configuration import config_path, load_yaml
 from dra_mppi_ros.simulation.closed_loop import run_episode
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -12,7 +12,7 @@ from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, 
 from dra_mppi_ros.recording import project_typestore
 from dra_mppi_ros.recording import records as rec
 from dra_mppi_ros.recording.writer import MessageFactory
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction
 
 STORE = project_typestore()

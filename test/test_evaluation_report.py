@@ -29,7 +29,7 @@ from dra_mppi_ros.experiments.campaign import (
     write_report,
 )
 from dra_mppi_ros.experiments.score_bags import main as score_main
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -89,3 +89,22 @@ def test_the_codec_and_the_status_contract_are_core():
     """The one message codec imports no message backend (genpy, rosbags): the backends bring their classes."""
     names = IMPORTS["dra_mppi_ros.codec"]
     assert not {n for n in names if n.split(".")[0] in ROS_ROOTS | MSG_PACKAGES | {"rosbags"}}
+
+
+def test_only_the_simulator_node_and_the_apps_import_the_simulator():
+    """The run contract (``task/``) is neutral: robot nodes, the scorer and the core read it without the simulator."""
+    def allowed(module: str) -> bool:
+        return module.startswith(("dra_mppi_ros.simulation", "dra_mppi_ros.experiments", "dra_mppi_ros.bench")) or \
+            module == "dra_mppi_ros.ros.simulator_node"
+
+    offenders = _offenders(allowed, lambda name: name == "dra_mppi_ros.simulation" or
+                           name.startswith("dra_mppi_ros.simulation."))
+    assert offenders == []
+    assert "dra_mppi_ros.simulation.checks" in IMPORTS["dra_mppi_ros.ros.simulator_node"]  # the check can see
+
+
+def test_the_run_contract_imports_no_app_no_simulator_no_recorder():
+    names = set().union(*(IMPORTS[m] for m in IMPORTS if m.startswith("dra_mppi_ros.task")))
+    assert not {n for n in names if n.startswith(("dra_mppi_ros.simulation", "dra_mppi_ros.experiments",
+                                                  "dra_mppi_ros.bench", "dra_mppi_ros.recording",
+                                                  "dra_mppi_ros.evaluation", "dra_mppi_ros.ros"))}

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from dra_mppi_ros.recording import RunRecorder, msg_directory
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction
 
 MESSAGES = ("Agent", "AgentArray", "Prediction", "PredictionArray", "PlannerStatus")

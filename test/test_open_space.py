@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from dra_mppi_ros.configuration import ConfigError, config_path, load_yaml
-from dra_mppi_ros.simulation.closed_loop import planner_config_for, run_episode
+from dra_mppi_ros.simulation.checks import load_scenario
+from dra_mppi_ros.simulation.closed_loop import run_episode
 from dra_mppi_ros.simulation.corridor import Corridor
 from dra_mppi_ros.simulation.crowd import Crowd
-from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.simulation.social_force import SocialForceParameters
+from dra_mppi_ros.task import Scenario, planner_config_for
 
 CIRCLE = config_path("scenarios/open_circle_crossing_15.yaml")
 PARALLEL = config_path("scenarios/open_parallel_traffic_10.yaml")
@@ -79,7 +80,7 @@ def test_circle_capacity_and_key_errors_name_key_and_file(tmp_path):
     path = tmp_path / "too_many.yaml"
     path.write_text(__import__("yaml").safe_dump(data))
     with pytest.raises(ConfigError, match=r"too_many\.yaml: pedestrians\.count: 80 .*circle_radius"):
-        Scenario.from_yaml(path)
+        load_scenario(path)
     bad = [
         (("pedestrians", "spawn", "pattern"), "spiral", r"pedestrians\.spawn\.pattern"),
         (("pedestrians", "spawn", "circle_radius"), -1.0, r"pedestrians\.spawn\.circle_radius"),
@@ -97,7 +98,7 @@ def test_circle_capacity_and_key_errors_name_key_and_file(tmp_path):
         path = tmp_path / ("bad_%s.yaml" % keys[-1])
         path.write_text(__import__("yaml").safe_dump(data))
         with pytest.raises(ConfigError, match=r"bad_%s\.yaml.*%s" % (keys[-1], message)):
-            Scenario.from_yaml(path)
+            load_scenario(path)
 
 
 def head_on_pair(robot_force_factor):

@@ -20,7 +20,7 @@ from dra_mppi_ros.evaluation.predictions import PredictionStructureError, mixtur
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
 from dra_mppi_ros.recording.records import prediction_array_raw
 from dra_mppi_ros.recording.writer import MessageFactory
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import MixturePrediction
 from dra_mppi_ros.validity import check_prediction
 

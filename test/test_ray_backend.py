@@ -30,7 +30,7 @@ from dra_mppi_ros.experiments import campaign as experiments
 from dra_mppi_ros.experiments import runner
 from dra_mppi_ros.experiments import score_bags as cli
 from dra_mppi_ros.experiments.backends import BackendError, FileData, RayBackend
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                                 reason="ray cannot be imported (pip install ray==2.61.0; make setup installs it)")

@@ -179,7 +179,7 @@ def _reported_cp_max(path):
 def test_replay_exits_non_zero_when_a_node_dies(ros_env, tmp_path):
     """A tracker that refuses its configuration (an unknown key: exit status 2) fails the replay with its name."""
     from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
-    from dra_mppi_ros.simulation.scenario import Scenario
+    from dra_mppi_ros.task import Scenario
 
     t = 10.0 + np.arange(41) / 20.0
     positions, velocities = linear_pedestrians(t, [1], [[8.0, 1.0]], [[-1.0, 0.0]])

@@ -172,7 +172,7 @@ def test_parameters_left_on_the_master_are_not_reused(roscore, tmp_path):
     """An earlier launch left estimator grid, use_scenario false and a misspelt key: sim.launch clears them."""
     from test_ros_integration import read_bag, sim_launch
 
-    from dra_mppi_ros.simulation.scenario import Scenario
+    from dra_mppi_ros.task import Scenario
 
     for name, value in (("/planner/config/estimator", "grid"), ("/planner/use_scenario", "false"),
                         ("/planner/rat", "5"), ("/tracker/inptu", "labelled")):

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from dra_mppi_ros.recording.topics import EVALUATION_TOPICS, TOPICS
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 REPO = Path(__file__).resolve().parents[1]
 

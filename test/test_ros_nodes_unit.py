@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dra_mppi_ros.configuration import ConfigError
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction
 
 
@@ -109,15 +109,15 @@ def test_shipped_config_files_are_found_and_valid(ros):
 def test_scenario_layer_for_the_predictor_follows_the_runner(ros_env):
     from dra_mppi_ros.prediction import PREDICTOR_SCHEMA
     from dra_mppi_ros.ros.params import core_config
-    from dra_mppi_ros.ros.predictor_node import scenario_predictor_overrides
     from dra_mppi_ros.simulation.perception import Perception
+    from dra_mppi_ros.task import predictor_layer
 
     scenario = Scenario.from_dict({
         "perception": {"predictor": "markov_chain", "predictor_overrides": {"noise_std": 0.1, "name": "x"}},
     })
-    layer = scenario_predictor_overrides(scenario)
+    layer = predictor_layer(scenario)
     config = core_config({}, PREDICTOR_SCHEMA.validate, "predictor.yaml", layer)
-    runner = Perception(scenario.data["perception"]).predictor.config
+    runner = Perception(scenario).predictor.config
     assert config == runner and config["name"] == "markov_chain" and config["noise_std"] == 0.1
     # the launch's overrides win
     config = core_config({"config": {"name": "constant_velocity"}}, PREDICTOR_SCHEMA.validate, "predictor.yaml", layer)
@@ -152,8 +152,9 @@ def test_simulated_world_steps_exactly_as_the_headless_runner(ros_env, tmp_path)
     """Replaying the runner's commands through the simulator node's world reproduces its bag step for step."""
     import torch
 
-    from dra_mppi_ros.simulation.closed_loop import planner_config_for, run_episode, simulator_config_for
+    from dra_mppi_ros.simulation.closed_loop import run_episode, simulator_config_for
     from dra_mppi_ros.simulation.world import SimulatedWorld
+    from dra_mppi_ros.task import planner_config_for
 
     torch.set_num_threads(1)
     scenario = Scenario.from_dict({"name": "parity", "timeout": 2.0, "seed": 5, "pedestrians": {"count": 3},

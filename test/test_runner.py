@@ -11,7 +11,7 @@ import yaml
 from dra_mppi_ros.configuration import config_path
 from dra_mppi_ros.experiments import runner
 from dra_mppi_ros.simulation import closed_loop
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 
 @pytest.fixture

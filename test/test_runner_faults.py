@@ -23,7 +23,7 @@ from dra_mppi_ros.experiments import campaign as experiments
 from dra_mppi_ros.experiments import runner
 from dra_mppi_ros.recording import EVALUATION_TOPICS
 from dra_mppi_ros.simulation import closed_loop, world
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SRC = os.path.join(REPO, "src")

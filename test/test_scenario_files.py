@@ -10,7 +10,7 @@ import pytest
 
 from dra_mppi_ros.configuration import ConfigError, config_path
 from dra_mppi_ros.prediction import PREDICTOR_NAMES
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 SCENARIOS = {
     "corridor_4_unimodal": (4, "unimodal", "constant_velocity"),

@@ -19,7 +19,7 @@ from dra_mppi_ros.evaluation.synthetic import (
     write_run_bag,
 )
 from dra_mppi_ros.recording import EVALUATION_TOPICS
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import MixturePrediction
 
 CONFIG = SCORING_SCHEMA.defaults()

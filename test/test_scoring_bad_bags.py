@@ -17,7 +17,7 @@ from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, 
 from dra_mppi_ros.evaluation.tables import markdown_report
 from dra_mppi_ros.experiments import score_bags as cli
 from dra_mppi_ros.recording import RunRecorder
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 CONFIG = SCORING_SCHEMA.defaults()
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

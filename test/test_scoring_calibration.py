@@ -101,7 +101,7 @@ def test_run_metrics_from_a_bag(tmp_path):
     from dra_mppi_ros.evaluation import score_bag
     from dra_mppi_ros.evaluation.config import SCORING_SCHEMA
     from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
-    from dra_mppi_ros.simulation.scenario import Scenario
+    from dra_mppi_ros.task import Scenario
 
     scenario = Scenario.from_dict({
         "name": "unit_corridor", "timeout": 30.0,

@@ -16,7 +16,7 @@ from dra_mppi_ros.evaluation import SCORING_SCHEMA, score_bag
 from dra_mppi_ros.evaluation.robot import RobotScore, normalise_reason
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, reference_path_message, write_run_bag
 from dra_mppi_ros.experiments import score_bags as cli
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import MixturePrediction
 
 CONFIG = SCORING_SCHEMA.defaults()

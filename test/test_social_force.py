@@ -10,7 +10,6 @@ import pytest
 from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.simulation.corridor import Corridor
 from dra_mppi_ros.simulation.crowd import Crowd
-from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.simulation.social_force import (
     SIMULATOR_SCHEMA,
     SocialForceParameters,
@@ -18,6 +17,7 @@ from dra_mppi_ros.simulation.social_force import (
     social_forces,
     wall_forces,
 )
+from dra_mppi_ros.task import Scenario
 
 PARAMS = SocialForceParameters()
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from dra_mppi_ros.configuration import config_path
-from dra_mppi_ros.simulation.closed_loop import planner_config_for, simulator_config_for
+from dra_mppi_ros.simulation.closed_loop import simulator_config_for
 from dra_mppi_ros.simulation.crowd import Crowd
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario, planner_config_for
 
 STRESS = ["stress_headon_12", "stress_dense_16", "stress_dense_20", "stress_fast_12", "stress_oblivious_12",
           "stress_narrow_8", "stress_multimodal_12"]

@@ -58,6 +58,21 @@ def planner_status_values(fields: Mapping[str, Any]) -> Dict[str, Any]:
     )
 
 
+def status_fields(result: Any, stamp: float, record_compute_time: bool = True) -> Dict[str, Any]:
+    """``/planner/status`` fields of a plan result (``result.diagnostics``, ``result.command``): what the
+    planner node publishes and the headless loop records. ``record_compute_time=False`` writes 0 as the
+    compute time (the one wall-clock value of a bag)."""
+    d = result.diagnostics
+    return dict(
+        planner=d.planner, estimator=d.estimator, status=STATUS_CODES.get(d.status, STATUS_CODES["error"]),
+        reason=d.reason, compute_time=d.compute_time if record_compute_time else 0.0, temperature=d.beta,
+        eta=d.eta, min_cost=d.min_cost, cp_first=d.cp_first, cp_max=d.cp_max,
+        steps_over_threshold=d.steps_over_threshold, samples_over_threshold=d.samples_over_threshold,
+        num_samples=d.num_samples, num_agents=d.num_agents, dropped_agents=d.dropped_agents,
+        prediction_age=d.prediction_age, command=(float(result.command[0]), float(result.command[1])),
+    )
+
+
 class MessageCodec:
     """Builds the contract's messages from plain values and core types with a backend's message classes.
 

@@ -22,7 +22,7 @@ from dra_mppi_ros.evaluation.config import load_scoring_config
 from dra_mppi_ros.evaluation.provenance import cpu_model
 from dra_mppi_ros.evaluation.scoring import score_bags
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, straight_robot, write_run_bag
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 
 def crowd_run(seed: int, duration: float, pedestrians: int, rate: float = 20.0) -> SyntheticRun:

@@ -21,7 +21,7 @@ import numpy as np
 from dra_mppi_ros.configuration import config_path
 from dra_mppi_ros.simulation.closed_loop import run_episode
 from dra_mppi_ros.simulation.crowd import Crowd
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 
 def time_crowd_step(count: int, model: str, steps: int = 2000) -> float:

@@ -52,7 +52,7 @@ from dra_mppi_ros.evaluation.predictions import (
     step_from_checked,
 )
 from dra_mppi_ros.recording.records import MESSAGE_RECORDS, RAW_DECODERS, header_stamp
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import MixturePrediction
 
 __all__ = [

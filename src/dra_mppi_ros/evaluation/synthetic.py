@@ -14,7 +14,7 @@ import numpy as np
 
 from dra_mppi_ros.recording import EVALUATION_TOPICS, RunRecorder
 from dra_mppi_ros.recording.topics import rosbags_type
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction
 
 

@@ -59,7 +59,8 @@ from dra_mppi_ros.experiments.runner import (
 )
 from dra_mppi_ros.experiments.scoring import score_bags_on
 from dra_mppi_ros.output_paths import OutputPathError, check_output_dir, check_output_file
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.simulation.checks import load_scenario
+from dra_mppi_ros.task import Scenario
 
 EXPERIMENTS_SCHEMA = Schema(
     {
@@ -425,7 +426,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         backend = backend_from_args(args, jobs)
         if args.shared_out:  # the workers write the bags themselves: a path valid whatever their folder
             config["out"] = os.path.abspath(config["out"])
-        scenarios = [(p, Scenario.from_yaml(p)) for p in (resolve_config_file(s) for s in config["scenarios"])]
+        scenarios = [(p, load_scenario(p)) for p in (resolve_config_file(s) for s in config["scenarios"])]
         names = [s.data["name"] for _, s in scenarios]
         if len(set(names)) != len(names):
             raise ConfigError("scenarios: two scenarios share a name (%s); bags would collide" % ", ".join(names))
@@ -433,7 +434,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         scoring_config = load_scoring_config()
         if not args.score_only:
             from dra_mppi_ros.planning import planner_names
-            from dra_mppi_ros.simulation.closed_loop import planner_config_for
+            from dra_mppi_ros.task import planner_config_for
 
             for planner in config["planners"]:
                 if planner not in planner_names():

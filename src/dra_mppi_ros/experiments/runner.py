@@ -48,8 +48,9 @@ from dra_mppi_ros.experiments.backends import (
 from dra_mppi_ros.output_paths import OutputPathError, check_output_dir
 from dra_mppi_ros.planning import planner_names
 from dra_mppi_ros.recording.writer import ACTIVE_SUFFIX
-from dra_mppi_ros.simulation.closed_loop import EpisodeOutcome, planner_config_for, run_episode
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.simulation.checks import load_scenario
+from dra_mppi_ros.simulation.closed_loop import EpisodeOutcome, run_episode
+from dra_mppi_ros.task import Scenario, planner_config_for
 
 #: A failed run's partial bag.
 FAILED_SUFFIX = ".failed"
@@ -403,7 +404,7 @@ def summary_line(scenario: str, planner: str, outcomes: Sequence[Dict[str, Any]]
 
 def run_experiments(args: argparse.Namespace) -> int:
     """Run the episodes of parsed ``args``; returns the exit status."""
-    scenario = Scenario.from_yaml(args.scenario)
+    scenario = load_scenario(args.scenario)  # the crowd sections too: fail before any process starts
     planner_config = args.planner_config or config_path("planner.yaml")
     # Fail fast on a bad planner config or estimator, before any process starts.
     planner_config_for(scenario, planner_config, args.planner, args.estimator)

@@ -252,14 +252,14 @@ def run_sweep(args: argparse.Namespace) -> int:
     )
     from dra_mppi_ros.experiments.scoring import score_bags_on
     from dra_mppi_ros.planning import planner_names
-    from dra_mppi_ros.simulation.closed_loop import planner_config_for
-    from dra_mppi_ros.simulation.scenario import Scenario
+    from dra_mppi_ros.simulation.checks import load_scenario
+    from dra_mppi_ros.task import planner_config_for
 
     if args.runs < 1 or args.jobs < 1 or args.seed < 0:
         raise ConfigError("--runs and --jobs must be >= 1, --seed >= 0")
     if args.planner not in planner_names():
         raise ConfigError("--planner: %r is not one of %s" % (args.planner, ", ".join(planner_names())))
-    scenarios = [Scenario.from_yaml(scenario_file(s)) for s in args.scenario]
+    scenarios = [load_scenario(scenario_file(s)) for s in args.scenario]
     names = [s.data["name"] for s in scenarios]
     if len(set(names)) != len(names):
         raise ConfigError("--scenario: a scenario is given twice")

@@ -27,7 +27,7 @@ import rospy
 from std_msgs.msg import String
 
 from dra_mppi_ros.configuration import ConfigError, Schema, config_path, deep_merge, load_yaml
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 
 #: Exit status of a node stopped by a configuration error.
 CONFIG_ERROR_EXIT = 2

@@ -31,7 +31,7 @@ Safety (every case sends zero velocity and a status BRAKING or ERROR whose reaso
 Reference path: ``config/reference/path`` (a parameter), replaced by any ``nav_msgs/Path`` on
 ``reference_topic``; with ``use_scenario`` the latched ``/scenario`` gives path, goal, corridor walls,
 robot radius, reference speed and the scenario's ``planner_overrides``, applied as the headless runner
-does (:func:`dra_mppi_ros.simulation.closed_loop.planner_config_for`) over the file and ``config``.
+does (:func:`dra_mppi_ros.task.planner_config_for`) over the file and ``config``.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from visualization_msgs.msg import MarkerArray
 
+from dra_mppi_ros.codec import status_fields
 from dra_mppi_ros.configuration import Field, Schema
 from dra_mppi_ros.msg import PlannerStatus, PredictionArray
 from dra_mppi_ros.planning import make_planner, validate_planner_config
@@ -56,7 +57,7 @@ from dra_mppi_ros.ros.goals import GOALS_SCHEMA, start_goals
 from dra_mppi_ros.ros.guards import FrameResolver, safe_timer
 from dra_mppi_ros.ros.params import check_recorded_run, core_config, node_parameters, run_node, wait_for_scenario
 from dra_mppi_ros.ros.reconfigure import PlannerTuning
-from dra_mppi_ros.simulation.closed_loop import planner_config_for, status_fields
+from dra_mppi_ros.task import planner_config_for
 from dra_mppi_ros.timing import ClockMonitor, InputSlot, StampPolicy
 from dra_mppi_ros.types import MixturePrediction
 

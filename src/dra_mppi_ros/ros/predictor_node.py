@@ -3,7 +3,8 @@
 Every period the latest tracked snapshot is forecast by the configured predictor (``config/name``:
 ``constant_velocity`` or ``markov_chain``); the prediction is stamped with the snapshot's stamp, so
 when tracking stops the planner sees the predictions age. With ``use_scenario`` the predictor name and
-``perception.predictor_overrides`` come from the latched ``/scenario`` (launch overrides still win).
+``perception.predictor_overrides`` come from the latched ``/scenario`` (:func:`dra_mppi_ros.task.predictor_layer`,
+the layer the headless runner applies; launch overrides still win).
 
 Safety: tracked snapshots stamped more than ``future_tolerance`` (s) ahead of the clock are rejected
 (throttled warning); a snapshot is forecast for at most ``max_snapshot_age`` seconds after it was
@@ -18,13 +19,13 @@ from typing import Any, Dict
 
 import rospy
 
-from dra_mppi_ros.configuration import Field, Schema, deep_merge
+from dra_mppi_ros.configuration import Field, Schema
 from dra_mppi_ros.msg import AgentArray, PredictionArray
 from dra_mppi_ros.prediction import PREDICTOR_SCHEMA, make_predictor
 from dra_mppi_ros.ros import conversions
 from dra_mppi_ros.ros.guards import safe_timer
 from dra_mppi_ros.ros.params import core_config, node_parameters, run_node, wait_for_scenario
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import predictor_layer
 from dra_mppi_ros.timing import ClockMonitor, InputSlot, StampPolicy
 from dra_mppi_ros.types import AgentSnapshot
 
@@ -41,13 +42,6 @@ PREDICTOR_NODE_SCHEMA = Schema(
                                   "or stamped", minimum=0.01),
     }
 )
-
-
-def scenario_predictor_overrides(scenario: Scenario) -> Dict[str, Any]:
-    """What a scenario says about prediction, as the headless runner's ``Perception`` applies it:
-    ``perception.predictor_overrides``, then the predictor's name ``perception.predictor``."""
-    perception = scenario.data["perception"]
-    return deep_merge(perception.get("predictor_overrides") or {}, {"name": perception["predictor"]})
 
 
 class PredictorNode:
@@ -73,7 +67,7 @@ class PredictorNode:
         params = node_parameters(PREDICTOR_NODE_SCHEMA)
         scenario_layer = None
         if params["use_scenario"]:
-            scenario_layer = scenario_predictor_overrides(wait_for_scenario(params["scenario_timeout"]))
+            scenario_layer = predictor_layer(wait_for_scenario(params["scenario_timeout"]))
         config = core_config(params, lambda data: PREDICTOR_SCHEMA.validate(data, where="predictor"),
                              "predictor.yaml", scenario_layer)
         return cls(params, config)

@@ -82,8 +82,7 @@ def node_configs(args: argparse.Namespace, scenario_text: Optional[str], folder:
 
     from dra_mppi_ros.configuration import load_yaml
     from dra_mppi_ros.planning import merge_config, validate_planner_config
-    from dra_mppi_ros.simulation.closed_loop import planner_config_for
-    from dra_mppi_ros.simulation.scenario import Scenario
+    from dra_mppi_ros.task import Scenario, planner_config_for
 
     run: Dict[str, Any] = {}
     scenario = None

@@ -41,13 +41,12 @@ from visualization_msgs.msg import MarkerArray
 
 from dra_mppi_ros.configuration import ConfigError, Field, Schema, config_path
 from dra_mppi_ros.msg import AgentArray
-from dra_mppi_ros.planning import estimator_name_for
 from dra_mppi_ros.ros import conversions, markers
 from dra_mppi_ros.ros.params import node_parameters, run_node, use_sim_time
-from dra_mppi_ros.simulation.closed_loop import planner_config_for, simulator_config_for
-from dra_mppi_ros.simulation.perception import Perception
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.simulation.checks import load_scenario
+from dra_mppi_ros.simulation.closed_loop import simulator_config_for
 from dra_mppi_ros.simulation.world import SimulatedWorld
+from dra_mppi_ros.task import planner_config_for, predictor_config_for, recorded_scenario, tracker_config_for
 from dra_mppi_ros.types import AgentSnapshot, AgentState
 
 SIMULATOR_NODE_SCHEMA = Schema(
@@ -97,22 +96,20 @@ class SimulatorNode:
     def __init__(self, params: Dict[str, Any]):
         self.params = params
         scenario_file = params["scenario_file"] or config_path("scenarios/corridor_4_unimodal.yaml")
-        scenario = Scenario.from_yaml(scenario_file)
+        scenario = load_scenario(scenario_file)
         self.seed = int(scenario.data["seed"] if params["seed"] < 0 else params["seed"])
         sim_config = simulator_config_for(scenario, params["config_file"] or None)
         plan_config = planner_config_for(scenario, params["planner_config"] or None, params["planner"] or None,
                                          params["estimator"] or None)
-        perception = Perception(scenario.data["perception"],
-                                _load(params["tracker_config"]), _load(params["predictor_config"]))
         self.wait_for = parse_wait_for(params["wait_for"])
         self.world = SimulatedWorld.from_planner_config(scenario, sim_config, plan_config, self.seed)
         self.scenario = scenario
-        # the estimator the planner resolves (null: the risk package's default), as the headless runner records it
-        self.recorded = Scenario(dict(scenario.data, simulator=sim_config)).with_run(
-            planner=plan_config["planner"], seed=self.seed, index=0, estimator=estimator_name_for(plan_config),
-            planner_config=plan_config, source="ros",
-            tracker_config=perception.tracker_config if perception.use_tracker else None,
-            predictor_config=perception.predictor.config,
+        # what the headless runner records for the same run (task.recorded_scenario), marked as a ROS run
+        tracked = scenario.data["perception"]["use_tracker"]
+        self.recorded = recorded_scenario(
+            scenario, planner_config=plan_config, seed=self.seed, index=0, simulator_config=sim_config,
+            tracker_config=tracker_config_for(scenario, _load(params["tracker_config"])) if tracked else None,
+            predictor_config=predictor_config_for(scenario, _load(params["predictor_config"])), source="ros",
         )
         self.frame = scenario.data["frame_id"]
         self.base_frame = params["base_frame"]

@@ -29,7 +29,7 @@ from dra_mppi_ros.msg import AgentArray
 from dra_mppi_ros.ros import conversions, markers
 from dra_mppi_ros.ros.guards import FrameResolver
 from dra_mppi_ros.ros.params import core_config, node_parameters, run_node, wait_for_scenario
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario, tracker_layer
 from dra_mppi_ros.timing import ClockMonitor, StampPolicy
 from dra_mppi_ros.tracking import TRACKER_SCHEMA, MultiTargetTracker
 from dra_mppi_ros.types import AgentSnapshot
@@ -83,7 +83,7 @@ class TrackerNode:
             scenario = wait_for_scenario(params["scenario_timeout"])
         perception = scenario.data["perception"] if scenario is not None else {}
         config = core_config(params, lambda data: TRACKER_SCHEMA.validate(data, where="tracker"), "tracker.yaml",
-                             perception.get("tracker_overrides"))
+                             tracker_layer(scenario) if scenario is not None else None)
         input_kind = params["input"]
         if scenario is not None:
             input_kind = "labelled" if perception["labelled"] else "unlabelled"

@@ -1,8 +1,11 @@
 """Social-force crowd simulation, the paper's corridor scenarios and headless closed-loop runs.
 
-Modules (imported explicitly; this package imports nothing, so ``simulation.scenario`` stays light):
+Modules (imported explicitly; this package imports nothing). The scenario type (the ``/scenario``
+contract) is :class:`dra_mppi_ros.task.Scenario`; only the simulator node and the experiments layer import
+this package.
 
-- :mod:`.scenario`: ``SCENARIO_SCHEMA`` and :class:`~.scenario.Scenario` (the ``/scenario`` contract);
+- :mod:`.checks`: ``load_scenario`` and ``check_crowd``, the simulator's checks of a scenario's crowd
+  sections (spawn layout and capacity, social-force overrides);
 - :mod:`.social_force`: pedsim's force terms, vectorised, and ``SIMULATOR_SCHEMA`` (``config/simulator.yaml``);
 - :mod:`.corridor`, :mod:`.spawn`: the corridor and where pedestrians enter it (``SPAWN_SCHEMA``);
 - :mod:`.crowd`: :class:`~.crowd.Crowd`, the paper's unimodal (social force) and multimodal (Markov chain)

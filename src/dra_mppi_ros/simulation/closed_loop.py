@@ -28,26 +28,24 @@ import math
 import os
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any, Dict, List, Mapping, Optional, Union
+from typing import Any, Dict, List, Optional, Union
 
 import numpy as np
 
-from dra_mppi_ros.codec import STATUS_CODES
-from dra_mppi_ros.configuration import ConfigError, config_path, load_yaml
-from dra_mppi_ros.planning import make_planner, merge_config, validate_planner_config
+from dra_mppi_ros.codec import status_fields
+from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.planning import make_planner
 from dra_mppi_ros.recording import RunRecorder
+from dra_mppi_ros.simulation.checks import load_scenario
 from dra_mppi_ros.simulation.crowd import steps_per_period
 from dra_mppi_ros.simulation.perception import Perception
-from dra_mppi_ros.simulation.scenario import Scenario
 from dra_mppi_ros.simulation.social_force import SIMULATOR_SCHEMA
 from dra_mppi_ros.simulation.world import SimulatedWorld
+from dra_mppi_ros.task import ConfigSource, Scenario, load_config, planner_config_for, recorded_scenario
 from dra_mppi_ros.types import AgentSnapshot
 
 #: Episode outcomes; ``failed``: the run raised (set by the runner).
 OUTCOMES = ("success", "collision", "timeout", "failed")
-
-ConfigSource = Union[str, os.PathLike, Mapping[str, Any], None]
-
 
 @dataclass
 class EpisodeOutcome:
@@ -95,63 +93,11 @@ class _NoRecorder:
 
 
 # ---------------------------------------------------------------------------------------- configuration
-def load_config(source: ConfigSource, default_name: str) -> Dict[str, Any]:
-    """A config mapping from a path, a mapping, or (None) the package's ``config/<default_name>``."""
-    if source is None:
-        return load_yaml(config_path(default_name))
-    if isinstance(source, Mapping):
-        return dict(source)
-    return load_yaml(source)
-
-
 def simulator_config_for(scenario: Scenario, base: ConfigSource = None) -> Dict[str, Any]:
     """Validated social-force parameters: ``base`` (default ``config/simulator.yaml``) + the scenario's."""
     merged = dict(load_config(base, "simulator.yaml"))
     merged.update(scenario.data.get("simulator") or {})
     return SIMULATOR_SCHEMA.validate(merged, where="simulator")
-
-
-def planner_config_for(scenario: Scenario, base: ConfigSource = None, planner: Optional[str] = None,
-                       estimator: Optional[str] = None) -> Dict[str, Any]:
-    """The validated planner config of a run.
-
-    ``base`` (default ``config/planner.yaml``), then the task from the scenario (reference path start →
-    goal, goal tolerance, v_ref, robot radius, corridor walls unless ``corridor.walls`` is false), then
-    ``planner`` / ``estimator`` when given, then the scenario's ``planner_overrides``.
-    """
-    corridor = scenario.data["corridor"]
-    robot = scenario.data["robot"]
-    task = {
-        "robot": {"radius": robot["radius"]},
-        "cost": {"v_ref": robot["v_ref"]},
-        "reference": {
-            "path": [list(map(float, scenario.start[:2])), list(map(float, scenario.goal))],
-            "goal": list(map(float, scenario.goal)),
-            "goal_tolerance": robot["goal_tolerance"],
-        },
-        # open space (corridor.walls false): no walls for the planner either
-        "boundary": ({"y_min": corridor["y_min"], "y_max": corridor["y_max"]} if corridor.get("walls", True)
-                     else {"y_min": None, "y_max": None}),
-    }
-    if planner is not None:
-        task["planner"] = planner
-    if estimator is not None:
-        task["estimator"] = estimator
-    config = merge_config(merge_config(load_config(base, "planner.yaml"), task), scenario.data["planner_overrides"])
-    return validate_planner_config(config, source="planner config")
-
-
-def status_fields(result, stamp: float, record_compute_time: bool = True) -> Dict[str, Any]:
-    """``/planner/status`` fields of a :class:`~dra_mppi_ros.planning.PlanResult`."""
-    d = result.diagnostics
-    return dict(
-        planner=d.planner, estimator=d.estimator, status=STATUS_CODES.get(d.status, STATUS_CODES["error"]),
-        reason=d.reason, compute_time=d.compute_time if record_compute_time else 0.0, temperature=d.beta,
-        eta=d.eta, min_cost=d.min_cost, cp_first=d.cp_first, cp_max=d.cp_max,
-        steps_over_threshold=d.steps_over_threshold, samples_over_threshold=d.samples_over_threshold,
-        num_samples=d.num_samples, num_agents=d.num_agents, dropped_agents=d.dropped_agents,
-        prediction_age=d.prediction_age, command=(float(result.command[0]), float(result.command[1])),
-    )
 
 
 # ---------------------------------------------------------------------------------------- the run
@@ -178,26 +124,23 @@ def run_episode(
     goes on, renamed to ``bag_path`` at its end. Raises on any error (the bag is closed, named ``.active``).
     """
     wall_start = time.perf_counter()
-    if not isinstance(scenario, Scenario):
-        scenario = Scenario.from_yaml(scenario)
+    scenario = load_scenario(scenario)
     seed = int(scenario.data["seed"] if seed is None else seed)
     if seed < 0:
         raise ConfigError("seed: must be >= 0, got %d" % seed)
     sim_config = simulator_config_for(scenario, simulator_config)
     plan_config = planner_config_for(scenario, planner_config, planner, estimator)
-    perception = Perception(scenario.data["perception"], load_config(tracker_config, "tracker.yaml"),
-                            load_config(predictor_config, "predictor.yaml"))
+    perception = Perception(scenario, tracker_config, predictor_config)
     world = SimulatedWorld.from_planner_config(scenario, sim_config, plan_config, seed)
     mppi = make_planner(plan_config)
     name = scenario.data["name"]
     outcome = EpisodeOutcome(scenario=name, planner=mppi.name, seed=seed, index=index, estimator=mppi.estimator_name,
                              bag_path=os.fspath(bag_path) if bag_path else "")
 
-    recorded = Scenario(dict(scenario.data, simulator=sim_config)).with_run(
-        planner=mppi.name, seed=seed, index=index, estimator=mppi.estimator_name, planner_config=plan_config,
-        tracker_config=perception.tracker_config if perception.use_tracker else None,
-        predictor_config=perception.predictor.config,
-    )
+    recorded = recorded_scenario(scenario, planner_config=plan_config, seed=seed, index=index,
+                                 simulator_config=sim_config,
+                                 tracker_config=perception.tracker_config if perception.use_tracker else None,
+                                 predictor_config=perception.predictor.config)
     frame = scenario.data["frame_id"]
     dt = scenario.sim_dt
     control_every = steps_per_period(scenario.control_dt, dt, "control_rate")

@@ -143,11 +143,15 @@ class Crowd:
     @classmethod
     def from_scenario(cls, scenario, simulator_config: Optional[Mapping[str, Any]] = None,
                       rng: Union[np.random.Generator, int, None] = None) -> Crowd:
-        """The initial crowd of ``scenario`` (a :class:`~.scenario.Scenario`).
+        """The initial crowd of ``scenario`` (a :class:`~dra_mppi_ros.task.Scenario`; its crowd sections checked first:
+        :func:`.checks.check_crowd`).
 
         ``simulator_config``: social-force parameters (``config/simulator.yaml``), updated by the
         scenario's own ``simulator`` overrides.
         """
+        from dra_mppi_ros.simulation.checks import check_crowd
+
+        check_crowd(scenario)
         rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         peds = scenario.data["pedestrians"]
         corridor = Corridor.from_scenario(scenario)

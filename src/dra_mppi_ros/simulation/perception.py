@@ -7,19 +7,20 @@
 - :class:`Perception`: the pipeline chosen by the scenario's ``perception`` section: detections →
   :class:`~dra_mppi_ros.tracking.MultiTargetTracker` (``use_tracker: true``, the default) or the
   ground truth itself (``use_tracker: false``: true positions and velocities), then the predictor
-  named by ``perception.predictor``. Tracker and predictor configs are ``config/tracker.yaml`` and
-  ``config/predictor.yaml`` with the scenario's ``tracker_overrides`` / ``predictor_overrides``.
+  named by ``perception.predictor``. Tracker and predictor configs are the run's effective ones
+  (:func:`dra_mppi_ros.task.tracker_config_for` / :func:`~dra_mppi_ros.task.predictor_config_for`: the
+  package's files with the scenario's ``tracker_overrides`` / ``predictor_overrides``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Optional
+from typing import Optional
 
 import numpy as np
 
-from dra_mppi_ros.configuration import config_path, deep_merge, load_yaml
 from dra_mppi_ros.prediction import make_predictor
+from dra_mppi_ros.task import ConfigSource, Scenario, predictor_config_for, tracker_config_for
 from dra_mppi_ros.tracking import MultiTargetTracker
 from dra_mppi_ros.types import AgentSnapshot, MixturePrediction
 
@@ -54,25 +55,18 @@ class SimulatedDetector:
 
 
 class Perception:
-    """Tracker (or ground truth) and predictor, configured from the scenario's ``perception`` section.
+    """Tracker (or ground truth) and predictor of a run of ``scenario``: its ``perception`` section says which
+    (``use_tracker``, ``labelled``); ``tracker_config`` / ``predictor_config`` are the base configs (None: the
+    package's files), the scenario's layers applied on top (:mod:`dra_mppi_ros.task.components`)."""
 
-    ``tracker_config`` / ``predictor_config``: base mappings (None: the package's ``config/tracker.yaml``
-    and ``config/predictor.yaml``); the scenario's overrides and predictor name are applied on top.
-    """
-
-    def __init__(self, perception: Mapping[str, Any], tracker_config: Optional[Mapping[str, Any]] = None,
-                 predictor_config: Optional[Mapping[str, Any]] = None) -> None:
+    def __init__(self, scenario: Scenario, tracker_config: ConfigSource = None,
+                 predictor_config: ConfigSource = None) -> None:
+        perception = scenario.data["perception"]
         self.use_tracker = bool(perception["use_tracker"])
         self.labelled = bool(perception["labelled"])
-        if tracker_config is None:
-            tracker_config = load_yaml(config_path("tracker.yaml"))
-        if predictor_config is None:
-            predictor_config = load_yaml(config_path("predictor.yaml"))
-        self.tracker_config = deep_merge(tracker_config, perception.get("tracker_overrides"))
-        self.predictor_config = deep_merge(predictor_config, perception.get("predictor_overrides"))
-        self.predictor_config["name"] = perception["predictor"]
+        self.tracker_config = tracker_config_for(scenario, tracker_config)
         self.tracker = MultiTargetTracker(self.tracker_config) if self.use_tracker else None
-        self.predictor = make_predictor(self.predictor_config)
+        self.predictor = make_predictor(predictor_config_for(scenario, predictor_config))
         self.tracked = AgentSnapshot(stamp=0.0)
 
     def update(self, detections: Detections, truth: AgentSnapshot) -> AgentSnapshot:

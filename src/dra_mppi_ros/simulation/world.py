@@ -14,7 +14,7 @@ import numpy as np
 from dra_mppi_ros.dynamics import UnicycleLimits, UnicycleModel
 from dra_mppi_ros.simulation.crowd import Crowd
 from dra_mppi_ros.simulation.perception import SimulatedDetector
-from dra_mppi_ros.simulation.scenario import Scenario
+from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import STATE_PSI, STATE_V
 
 

@@ -1,16 +1,19 @@
-"""Scenario description: the corridor, the robot's task, the crowd, perception, timing.
+"""The run contract: what a scenario says and what ``/scenario`` holds.
 
 A scenario is a YAML file (``config/scenarios/*.yaml``) validated by :data:`SCENARIO_SCHEMA`. Every
-recorded run stores the validated scenario (plus run fields: planner, seed, run index) as YAML on
-``/scenario``, so a bag is self-describing: the scorer rebuilds a :class:`Scenario` from it and uses
-:meth:`Scenario.goal_reached` and :meth:`Scenario.collision_distance` exactly as the simulator does.
+recorded run stores the validated scenario (plus the run section, :func:`dra_mppi_ros.task.recorded_scenario`)
+as YAML on ``/scenario``, so a bag is self-describing: the scorer rebuilds a :class:`Scenario` from it and
+uses :meth:`Scenario.goal_reached` and :meth:`Scenario.collision_distance` exactly as the simulator does.
+Robot nodes, the scorer and the headless loop read the same type; nothing here imports the simulator.
 
-Beyond the schema, :meth:`Scenario.from_dict` checks what the keys mean together: the corridor's bounds
-are ordered, the robot's start and goal lie in the corridor, the spawn layout is valid and the corridor
-(or the circle) holds ``pedestrians.count`` pedestrians (:meth:`SpawnLayout.capacity`), the ``simulator``
-overrides are valid social-force parameters, and a circle crossing has unimodal (social-force) walkers.
-``corridor.walls: false`` makes the corridor open space (CrowdNav-style scenarios). Errors name the scenario's own
-keys (``corridor.y_min``, ``pedestrians.count``) and the file or topic.
+Beyond the schema, :meth:`Scenario.from_dict` checks what the task's keys mean together: the corridor's
+bounds are ordered and the robot's start and goal lie in the corridor. The crowd's own sections
+(``pedestrians.spawn``, ``simulator``: where the simulated pedestrians spawn and how they move) are the
+simulator's to check: :func:`dra_mppi_ros.simulation.load_scenario` (what everything that simulates
+loads a scenario with) adds those checks (the spawn layout is valid and holds ``pedestrians.count``, the
+social-force overrides are valid, a circle crossing has unimodal walkers). ``corridor.walls: false``
+makes the corridor open space (CrowdNav-style scenarios). Errors name the scenario's own keys
+(``corridor.y_min``, ``pedestrians.count``) and the file or topic.
 """
 
 from __future__ import annotations
@@ -24,9 +27,6 @@ import numpy as np
 import yaml
 
 from dra_mppi_ros.configuration import ConfigError, Field, Schema, load_yaml, parse_yaml
-from dra_mppi_ros.simulation.corridor import Corridor
-from dra_mppi_ros.simulation.social_force import SIMULATOR_SCHEMA
-from dra_mppi_ros.simulation.spawn import SpawnLayout
 
 ROBOT_SCHEMA = Schema(
     {
@@ -75,7 +75,7 @@ PEDESTRIAN_SCHEMA = Schema(
             "int", 1, "multimodal: y sign of the diagonal B = [+-1/sqrt2, 1/sqrt2 * sign] (x follows the walking "
             "direction); the predictor's markov_chain.diagonal_y_sign must agree", choices=(1, -1),
         ),
-        "spawn": Field("dict", {}, "spawn layout options (see simulation.spawn.SPAWN_SCHEMA)"),
+        "spawn": Field("dict", {}, "spawn layout options (the simulator checks them: simulation.spawn.SPAWN_SCHEMA)"),
     }
 )
 
@@ -105,15 +105,16 @@ SCENARIO_SCHEMA = Schema(
         "robot": ROBOT_SCHEMA,
         "pedestrians": PEDESTRIAN_SCHEMA,
         "perception": PERCEPTION_SCHEMA,
-        "simulator": Field("dict", {}, "social-force parameter overrides (see simulation.social_force)"),
+        "simulator": Field("dict", {}, "social-force parameter overrides (the simulator checks them: "
+                                         "simulation.social_force.SIMULATOR_SCHEMA)"),
         "planner_overrides": Field("dict", {}, "planner config overrides for this scenario"),
         "run": Field("dict", {}, "filled in per run: planner, seed, index, git commit, ..."),
     }
 )
 
 
-def check_consistency(values: Dict[str, Any]) -> None:
-    """Checks across keys of a schema-validated scenario; a :class:`ConfigError` names the user's key."""
+def check_task(values: Dict[str, Any]) -> None:
+    """Checks across the task's keys of a schema-validated scenario; a :class:`ConfigError` names the user's key."""
     c = values["corridor"]
     for low, high in (("x_min", "x_max"), ("y_min", "y_max")):
         if not c[low] < c[high]:
@@ -127,17 +128,6 @@ def check_consistency(values: Dict[str, Any]) -> None:
                     "robot.%s: %s = %r is outside the corridor (corridor.%s_min %r, corridor.%s_max %r)"
                     % (key, axis, value, axis, low, axis, high)
                 )
-    corridor = Corridor(c["x_min"], c["x_max"], c["y_min"], c["y_max"], c["walls"])
-    peds = values["pedestrians"]
-    layout = SpawnLayout.from_config(peds["spawn"], corridor, (robot["start"][0], robot["start"][1]),
-                                     robot_goal=(robot["goal"][0], robot["goal"][1]))
-    if layout.circle and peds["model"] == "multimodal":
-        raise ConfigError("pedestrians.model: multimodal walkers follow the corridor's x axis; "
-                          "pedestrians.spawn.pattern circle_crossing needs pedestrians.model unimodal")
-    SIMULATOR_SCHEMA.validate(dict(values["simulator"] or {}), where="simulator")
-    capacity = layout.capacity()
-    if capacity is not None and peds["count"] > capacity:
-        raise ConfigError("pedestrians.count: %d %s" % (peds["count"], layout.capacity_text(capacity)))
 
 
 @dataclass
@@ -151,7 +141,7 @@ class Scenario:
         """Validate ``data`` (see the module docstring); ``source`` (file or topic) prefixes every error."""
         values = SCENARIO_SCHEMA.validate(data or {}, source=source)
         try:
-            check_consistency(values)
+            check_task(values)
         except ConfigError as exc:
             if source:
                 raise ConfigError("%s: %s" % (source, exc)) from None
