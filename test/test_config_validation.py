@@ -171,9 +171,9 @@ def test_the_crowd_is_the_simulators_to_check_not_the_run_contracts(tmp_path):
     assert Scenario.from_dict(over).data["pedestrians"]["count"] == SMALL_CAPACITY + 1
     with pytest.raises(ConfigError, match=r"pedestrians\.count: 22 .* at most 21"):
         load_scenario(over)
-    with pytest.raises(ConfigError, match=r"^%s: simulator\.gamma: -1\.0 is below" % re.escape(write_scenario(tmp_path, {
-            "simulator": {"gamma": -1.0}}))):
-        load_scenario(str(tmp_path / "scenario.yaml"))
+    path = write_scenario(tmp_path, {"simulator": {"gamma": -1.0}})
+    with pytest.raises(ConfigError, match=r"^%s: simulator\.gamma: -1\.0 is below" % re.escape(path)):
+        load_scenario(path)
     assert load_scenario(Scenario.from_dict(small(SMALL_CAPACITY))).data["pedestrians"]["count"] == SMALL_CAPACITY
 
 

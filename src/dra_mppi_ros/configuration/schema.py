@@ -181,3 +181,29 @@ def load_yaml(path: Union[str, os.PathLike]) -> Dict[str, Any]:
 def load_validated(path: Union[str, os.PathLike], schema: Schema, where: str = "") -> Dict[str, Any]:
     """``schema.validate(load_yaml(path))`` with the file named in any error."""
     return schema.validate(load_yaml(path), where=where, source=os.fspath(path))
+
+
+def schema_dataclass(schema: Schema) -> Any:
+    """Class decorator: a frozen dataclass whose fields that ``schema`` knows take their defaults from it.
+
+    The class annotates its fields; those named in ``schema`` must not write a default (the schema's is the
+    one: a list becomes a tuple), the others (computed context such as a corridor) may. Every schema key must
+    be a field, so a key added to the schema cannot be forgotten by its dataclass.
+    """
+
+    def wrap(cls: Any) -> Any:
+        names = list(cls.__dict__.get("__annotations__", {}))
+        for name in names:
+            if name in schema.fields and name in cls.__dict__:
+                raise TypeError("%s.%s: the default is the schema's; do not write it again" % (cls.__name__, name))
+        missing = [key for key in schema.fields if key not in names]
+        if missing:
+            raise TypeError("%s lacks the schema's keys %s" % (cls.__name__, ", ".join(missing)))
+        defaults = schema.defaults()
+        for name in names:
+            if name in schema.fields:
+                value = defaults[name]
+                setattr(cls, name, tuple(value) if isinstance(value, list) else value)
+        return dataclass(frozen=True)(cls)
+
+    return wrap

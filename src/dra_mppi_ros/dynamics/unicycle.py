@@ -19,13 +19,12 @@ The command sent to a robot is the velocity set-point ``(v, omega)`` reached aft
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, Mapping, Optional, Tuple, Union
 
 import numpy as np
 import torch
 
-from dra_mppi_ros.configuration import Field, Schema
+from dra_mppi_ros.configuration import Field, Schema, schema_dataclass
 from dra_mppi_ros.types import CONTROL_A, CONTROL_ALPHA, STATE_OMEGA, STATE_PSI, STATE_V, STATE_X, STATE_Y
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
@@ -44,16 +43,16 @@ UNICYCLE_SCHEMA = Schema(
 )
 
 
-@dataclass(frozen=True)
+@schema_dataclass(UNICYCLE_SCHEMA)
 class UnicycleLimits:
-    """Bounds of the second-order unicycle (SI units, see :data:`UNICYCLE_SCHEMA`)."""
+    """Bounds of the second-order unicycle (SI units; defaults and docs: :data:`UNICYCLE_SCHEMA`)."""
 
-    v_min: float = 0.0
-    v_max: float = 2.5
-    omega_max: float = 2.0
-    a_min: float = -3.0
-    a_max: float = 3.0
-    alpha_max: float = 4.0
+    v_min: float
+    v_max: float
+    omega_max: float
+    a_min: float
+    a_max: float
+    alpha_max: float
 
     def __post_init__(self) -> None:
         if not (self.v_min <= 0.0 <= self.v_max):
@@ -99,8 +98,8 @@ class UnicycleModel:
     (``[5]`` or ``[..., 5]``); the result has the input's type, dtype and device.
     """
 
-    def __init__(self, limits: UnicycleLimits = UnicycleLimits()) -> None:
-        self.limits = limits
+    def __init__(self, limits: Optional[UnicycleLimits] = None) -> None:
+        self.limits = UnicycleLimits() if limits is None else limits
 
     # ------------------------------------------------------------------ single step
     def step(self, state: ArrayLike, control: ArrayLike, dt: float) -> ArrayLike:

@@ -6,22 +6,23 @@ planner); the bounds only delimit where pedestrians spawn and re-enter (scenario
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.configuration import ConfigError, schema_dataclass
+from dra_mppi_ros.task.scenario import CORRIDOR_SCHEMA
 
 
-@dataclass(frozen=True)
+@schema_dataclass(CORRIDOR_SCHEMA)
 class Corridor:
-    """Corridor bounds (m). Pedestrians walk along x; the walls are the lines ``y = y_min`` and ``y = y_max``."""
+    """Corridor bounds (m; defaults: the scenario's ``corridor`` section,
+    :data:`~dra_mppi_ros.task.scenario.CORRIDOR_SCHEMA`). Pedestrians walk along x; the walls are the lines
+    ``y = y_min`` and ``y = y_max``."""
 
-    x_min: float = -5.0
-    x_max: float = 40.0
-    y_min: float = -3.0
-    y_max: float = 3.0
-    walls: bool = True
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    walls: bool
 
     def __post_init__(self) -> None:
         if not (self.x_max > self.x_min and self.y_max > self.y_min):

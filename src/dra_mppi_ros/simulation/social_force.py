@@ -25,12 +25,12 @@ Total acceleration ``a = k_d f_desired + k_s sum_j f_ij + k_o f_wall``; integrat
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from typing import Any, Mapping, Optional
 
 import numpy as np
 
-from dra_mppi_ros.configuration import Field, Schema
+from dra_mppi_ros.configuration import Field, Schema, schema_dataclass
 
 #: Social-force parameters. Sources: libpedsim (C. Gloor, ``ped_agent.cpp`` as shipped with
 #: pedsim_ros), Helbing & Molnár, Phys. Rev. E 51 (1995), Moussaïd et al., Proc. R. Soc. B 276 (2009).
@@ -88,23 +88,23 @@ SIMULATOR_SCHEMA = Schema(
 )
 
 
-@dataclass(frozen=True)
+@schema_dataclass(SIMULATOR_SCHEMA)
 class SocialForceParameters:
-    """Validated :data:`SIMULATOR_SCHEMA` values (SI units, see the schema's docs)."""
+    """Validated :data:`SIMULATOR_SCHEMA` values (SI units; defaults and docs: the schema's)."""
 
-    relaxation_time: float = 0.5
-    desired_factor: float = 1.0
-    social_factor: float = 5.0
-    lambda_importance: float = 2.0
-    gamma: float = 0.35
-    n: float = 2.0
-    n_prime: float = 3.0
-    neighbor_range: float = 10.0
-    obstacle_factor: float = 10.0
-    obstacle_sigma: float = 0.2
-    max_speed_factor: float = 1.3
-    robot_distance_scale: float = 1.0
-    robot_force_factor: float = 1.0
+    relaxation_time: float
+    desired_factor: float
+    social_factor: float
+    lambda_importance: float
+    gamma: float
+    n: float
+    n_prime: float
+    neighbor_range: float
+    obstacle_factor: float
+    obstacle_sigma: float
+    max_speed_factor: float
+    robot_distance_scale: float
+    robot_force_factor: float
 
     @classmethod
     def from_config(cls, config: Optional[Mapping[str, Any]] = None, source: str = "") -> SocialForceParameters:

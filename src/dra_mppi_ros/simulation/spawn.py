@@ -31,12 +31,11 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 from typing import Any, Mapping, Optional, Tuple
 
 import numpy as np
 
-from dra_mppi_ros.configuration import ConfigError, Field, Schema
+from dra_mppi_ros.configuration import ConfigError, Field, Schema, schema_dataclass
 from dra_mppi_ros.simulation.corridor import Corridor
 
 LOGGER = logging.getLogger(__name__)
@@ -93,25 +92,26 @@ SPAWN_SCHEMA = Schema(
 )
 
 
-@dataclass(frozen=True)
+@schema_dataclass(SPAWN_SCHEMA)
 class SpawnLayout:
-    """Validated :data:`SPAWN_SCHEMA` values plus the corridor and the robot's start."""
+    """Validated :data:`SPAWN_SCHEMA` values (defaults and docs: the schema's) plus the corridor and the robot's
+    start and goal."""
 
     corridor: Corridor
     robot_start: Tuple[float, float] = (0.0, 0.0)
-    forward_fraction: float = 0.5
-    forward_x: Tuple[float, float] = (3.0, 15.0)
-    backward_x: Tuple[float, float] = (10.0, 40.0)
-    wall_clearance: float = 0.6
-    min_separation: float = 1.0
-    robot_clearance: float = 2.0
-    respawn: bool = True
-    goal_margin: float = 0.5
-    max_tries: int = 50
-    pattern: str = "corridor"
-    circle_radius: float = 6.0
-    circle_centre: Optional[Tuple[float, float]] = None
-    circle_noise: float = 0.5
+    forward_fraction: float
+    forward_x: Tuple[float, float]
+    backward_x: Tuple[float, float]
+    wall_clearance: float
+    min_separation: float
+    robot_clearance: float
+    respawn: bool
+    goal_margin: float
+    max_tries: int
+    pattern: str
+    circle_radius: float
+    circle_centre: Optional[Tuple[float, float]]
+    circle_noise: float
     robot_goal: Optional[Tuple[float, float]] = None
 
     @classmethod
