@@ -19,24 +19,19 @@ import numpy as np
 import torch
 
 from dra_mppi_ros.dynamics import UnicycleLimits, UnicycleModel
-from dra_mppi_ros.planning.agents import PlanningAgents, empty_agents, prepare_agents
+from dra_mppi_ros.planning.agents import PlanningAgents, empty_agents
 from dra_mppi_ros.planning.config import validate_planner_config
 from dra_mppi_ros.planning.costs import Walls
+from dra_mppi_ros.planning.guard import GuardedPlanner
 from dra_mppi_ros.planning.reference import ReferencePath
 from dra_mppi_ros.planning.result import (
-    STATUS_BRAKING,
-    STATUS_GOAL_REACHED,
-    STATUS_OK,
     PlanDiagnostics,
     PlanResult,
     braking_result,
 )
-from dra_mppi_ros.planning.tuning import LiveTuning
-from dra_mppi_ros.types import MixturePrediction, check_plan_inputs, check_state
-from dra_mppi_ros.validity import DROPPED, UNSAFE, check_prediction, report_repairs
 
 
-class BaselinePlanner(LiveTuning, abc.ABC):
+class BaselinePlanner(GuardedPlanner):
     """Common part of the SH-MPC and Frenet planners (see the module docstring)."""
 
     #: registry name, set by the subclass
@@ -80,10 +75,6 @@ class BaselinePlanner(LiveTuning, abc.ABC):
     def _configure(self, cfg: Dict[str, Any], method: str) -> None:
         """Subclass hook of :meth:`_apply_live` (``method``: the configured risk estimator)."""
 
-    def set_reference_path(self, points: Sequence[Sequence[float]], goal: Optional[Sequence[float]] = None) -> None:
-        """Reference polyline ``[P, 2]`` (P >= 2) and the goal ``[2]`` on it (default: its last point)."""
-        self.path = ReferencePath(points, goal, device=self.device, dtype=self.dtype)
-
     def set_boundary(self, y_min: Optional[float] = None, y_max: Optional[float] = None,
                      segments: Sequence[Sequence[float]] = (), margin: Optional[float] = None) -> None:
         """Static walls: corridor lines ``y_min`` / ``y_max`` and segments ``[x0, y0, x1, y1]``; margin [m]."""
@@ -98,48 +89,11 @@ class BaselinePlanner(LiveTuning, abc.ABC):
         """Forget the warm start and per-run state."""
         self.steps = 0
 
-    def brake_command(self, state: Sequence[float]) -> np.ndarray:
-        """Velocity set-point [2] after one step of braking towards zero at the largest deceleration."""
-        return self.model.brake_command(check_state(state), self.dt)
-
-    # ------------------------------------------------------------------ the step
-    def plan(self, state: Sequence[float], prediction: Optional[MixturePrediction] = None,
-             now: float = 0.0) -> PlanResult:
-        """Plan from ``state`` [5] = [x, y, psi, v, omega] given the agents' ``prediction`` at time ``now`` [s]."""
-        start = time.perf_counter()
-        state, now = check_plan_inputs(state, prediction, now)
-        result = self._checked_plan(state, prediction, now, start)
-        result.diagnostics.stamp = now
-        result.diagnostics.compute_time = time.perf_counter() - start
-        return result
-
-    def _checked_plan(self, state: np.ndarray, prediction: Optional[MixturePrediction], now: float, start: float):
-        if self.path is None:
-            return self._stopped(state, STATUS_BRAKING, "no reference path", brake=True)
-        remaining = self.path.remaining(state[:2])
-        if remaining <= self.goal_tolerance:
-            return self._stopped(state, STATUS_GOAL_REACHED, "goal reached (%.2f m left)" % remaining, brake=False)
-        max_age, checked = self.config["agents"]["max_prediction_age"], None
-        if prediction is not None:
-            age = now - float(prediction.stamp)
-            if max_age is not None and age > max_age:
-                return self._stopped(state, STATUS_BRAKING, "predictions stale (%.2f s old)" % age, True,
-                                     empty_agents(self.horizon, self.device, self.dtype, age=age))
-            checked = check_prediction(prediction)  # the one validity rule (dra_mppi_ros.validity)
-            if not checked.safe:
-                return self._stopped(state, STATUS_BRAKING, "prediction invalid: " + checked.summary(UNSAFE), True,
-                                     empty_agents(self.horizon, self.device, self.dtype, dropped=checked.num_dropped,
-                                                  age=age))
-            report_repairs(checked)
-            prediction = checked.prediction
-        agents = prepare_agents(prediction, now, self.dt, self.horizon, state[:2], self.robot_radius, self._reach,
-                                self.config["agents"]["covariance_floor"], self.device, self.dtype,
-                                dropped=checked.num_dropped if checked is not None else 0)
+    # ------------------------------------------------------------------ the step (GuardedPlanner.plan calls)
+    def _planned(self, state: np.ndarray, agents: PlanningAgents, start: float) -> PlanResult:
         result = self._step(state, agents)
         self.steps += 1
-        if checked is not None and checked.dropped and result.diagnostics.status == STATUS_OK:
-            result.diagnostics.reason += "; dropped %d invalid agent(s): %s" % (checked.num_dropped,
-                                                                                  checked.summary(DROPPED))
+        result.diagnostics.compute_time = time.perf_counter() - start
         return result
 
     @abc.abstractmethod
@@ -207,13 +161,14 @@ class BaselinePlanner(LiveTuning, abc.ABC):
         result.cp = self.set_plan_risk(diag, result.states, agents)
         return result
 
-    def _stopped(self, state: np.ndarray, status: str, reason: str, brake: bool,
+    def _stopped(self, state: np.ndarray, status: str, reason: str, start: float, brake: bool,
                  agents: Optional[PlanningAgents] = None) -> PlanResult:
         """Result that stops the robot: a braking plan; command zero (``brake=False``) or one braking step."""
         self.reset()
         agents = agents or empty_agents(self.horizon, self.device, self.dtype)
         diag = PlanDiagnostics(planner=self.name, estimator=self.estimator_name, status=status, reason=reason,
-                               num_agents=0, dropped_agents=agents.dropped, prediction_age=agents.age)
+                               num_agents=0, dropped_agents=agents.dropped, prediction_age=agents.age,
+                               compute_time=time.perf_counter() - start)
         return braking_result(self.model, state, self.horizon, self.dt, brake, diag)
 
 

@@ -19,34 +19,30 @@ import numpy as np
 import torch
 
 from dra_mppi_ros.dynamics import UnicycleLimits, UnicycleModel
-from dra_mppi_ros.planning.agents import PlanningAgents, empty_agents, prepare_agents
+from dra_mppi_ros.planning.agents import PlanningAgents, empty_agents
 from dra_mppi_ros.planning.config import validate_planner_config
 from dra_mppi_ros.planning.costs import Walls
 from dra_mppi_ros.planning.critics import Critic, CriticContext, score
 from dra_mppi_ros.planning.device import resolve_device
+from dra_mppi_ros.planning.guard import GuardedPlanner
 from dra_mppi_ros.planning.mppi import TemperatureAdapter, sanitize_costs, shift_controls, weighted_controls
 from dra_mppi_ros.planning.reference import ReferencePath
 from dra_mppi_ros.planning.result import (
-    STATUS_BRAKING,
     STATUS_ERROR,
-    STATUS_GOAL_REACHED,
-    STATUS_OK,
     PlanDiagnostics,
     PlanResult,
     braking_result,
 )
 from dra_mppi_ros.planning.status import step_status
-from dra_mppi_ros.planning.tuning import LiveTuning
 from dra_mppi_ros.sampling import HaltonSplineNoise
-from dra_mppi_ros.types import STATE_OMEGA, STATE_V, MixturePrediction, check_plan_inputs, check_state
-from dra_mppi_ros.validity import DROPPED, UNSAFE, check_prediction, report_repairs
+from dra_mppi_ros.types import STATE_OMEGA, STATE_V
 
 #: ``critics(config, device, dtype, previous) -> (critics, estimator name, plan estimator name)``; ``previous``:
 #: the critics in use (None at construction), whose estimators may be kept when their method is unchanged.
 CriticFactory = Callable[..., Tuple[List[Critic], str, str]]
 
 
-class MppiPlanner(LiveTuning):
+class MppiPlanner(GuardedPlanner):
     """MPPI over ``critics`` (see the module docstring); ``name`` is the variant's registry name."""
 
     def __init__(self, config: Mapping[str, Any], name: str, critics: CriticFactory) -> None:
@@ -97,10 +93,6 @@ class MppiPlanner(LiveTuning):
         self.plan_critics = [c.for_plan() for c in self.critics if c.safety]
         self.config, self.threshold, self.weights = cfg, cfg["risk_threshold"], cfg["cost"]
 
-    def set_reference_path(self, points: Sequence[Sequence[float]], goal: Optional[Sequence[float]] = None) -> None:
-        """Reference polyline ``[P, 2]`` (P >= 2) and the goal ``[2]`` on it (default: its last point)."""
-        self.path = ReferencePath(points, goal, device=self.device, dtype=self.dtype)
-
     def set_boundary(self, y_min: Optional[float] = None, y_max: Optional[float] = None,
                      segments: Sequence[Sequence[float]] = (), margin: Optional[float] = None) -> None:
         """Static walls: corridor lines ``y_min`` / ``y_max`` and segments ``[x0, y0, x1, y1]``; margin [m]."""
@@ -123,48 +115,7 @@ class MppiPlanner(LiveTuning):
         """The control sequence [T, 2] the next step starts from (the shifted previous plan)."""
         return self._warm.detach().cpu().numpy().copy()
 
-    def brake_command(self, state: Sequence[float]) -> np.ndarray:
-        """Velocity set-point [2] after one step of braking towards zero at the largest deceleration."""
-        return self.model.brake_command(check_state(state), self.dt)
-
-    # ------------------------------------------------------------------ the step
-    def plan(self, state: Sequence[float], prediction: Optional[MixturePrediction] = None,
-             now: float = 0.0) -> PlanResult:
-        """Plan from ``state`` [5] = [x, y, psi, v, omega] given the agents' ``prediction`` at time ``now`` [s]."""
-        start = time.perf_counter()
-        state, now = check_plan_inputs(state, prediction, now)
-        result = self._plan(state, prediction, now, start)
-        result.diagnostics.stamp = now
-        return result
-
-    def _plan(self, state: np.ndarray, prediction: Optional[MixturePrediction], now: float, start: float):
-        if self.path is None:
-            return self._stopped(state, STATUS_BRAKING, "no reference path", start, brake=True)
-        remaining = self.path.remaining(state[:2])
-        if remaining <= self.goal_tolerance:
-            return self._stopped(state, STATUS_GOAL_REACHED, "goal reached (%.2f m left)" % remaining, start, False)
-        max_age, checked = self.config["agents"]["max_prediction_age"], None
-        if prediction is not None:
-            age = now - float(prediction.stamp)
-            if max_age is not None and age > max_age:
-                return self._stopped(state, STATUS_BRAKING, "predictions stale (%.2f s old)" % age, start, True,
-                                     empty_agents(self.horizon, self.device, self.dtype, age=age))
-            checked = check_prediction(prediction)  # the one validity rule (dra_mppi_ros.validity)
-            if not checked.safe:
-                return self._stopped(state, STATUS_BRAKING, "prediction invalid: " + checked.summary(UNSAFE), start,
-                                     True, empty_agents(self.horizon, self.device, self.dtype,
-                                                        dropped=checked.num_dropped, age=age))
-            report_repairs(checked)
-            prediction = checked.prediction
-        agents = prepare_agents(prediction, now, self.dt, self.horizon, state[:2], self.robot_radius, self._reach,
-                                self.config["agents"]["covariance_floor"], self.device, self.dtype,
-                                dropped=checked.num_dropped if checked is not None else 0)
-        result = self._mppi_step(state, agents, start)
-        if checked is not None and checked.dropped and result.diagnostics.status == STATUS_OK:
-            result.diagnostics.reason = "ok; dropped %d invalid agent(s): %s" % (
-                checked.num_dropped, checked.summary(DROPPED))
-        return result
-
+    # ------------------------------------------------------------------ the step (GuardedPlanner.plan calls)
     def _sample_controls(self, state: np.ndarray) -> torch.Tensor:
         """Sampled control sequences V [K, T, 2]: noise around the warm start, then brake, then warm start."""
         parts = [self.model.clamp_controls(self._warm.unsqueeze(0) + self.noise.sample())]
@@ -183,7 +134,7 @@ class MppiPlanner(LiveTuning):
         cp_np = None if cp is None else cp[0].detach().cpu().numpy().astype(float)
         return traj.stacked()[0], applied[0], bool(over[0]), cp_np
 
-    def _mppi_step(self, state: np.ndarray, agents: PlanningAgents, start: float) -> PlanResult:
+    def _planned(self, state: np.ndarray, agents: PlanningAgents, start: float) -> PlanResult:
         state_t = torch.as_tensor(state, dtype=self.dtype, device=self.device)
         traj, applied = self.model.rollout_components(state_t, self._sample_controls(state), self.dt,
                                                       self._sample_speed_limit)
