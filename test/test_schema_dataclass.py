@@ -48,3 +48,19 @@ def test_a_schema_dataclass_takes_the_schemas_defaults_and_refuses_a_second_copy
         @schema_dataclass(SCHEMA)
         class Short:
             a: float
+
+
+def test_a_scenarios_sections_are_typed_views_of_what_it_holds():
+    from dra_mppi_ros.task import Scenario
+
+    scenario = Scenario.from_dict({"robot": {"goal": [20.0, 1.0], "radius": 0.4}, "pedestrians": {"count": 3},
+                                   "perception": {"labelled": True}, "seed": 7, "name": "typed"})
+    assert scenario.robot.goal == (20.0, 1.0) and scenario.robot.radius == 0.4 and scenario.robot.v_ref == 2.0
+    assert scenario.pedestrians.count == 3 and scenario.pedestrians.spawn == {}
+    assert scenario.perception.labelled and scenario.perception.use_tracker
+    assert (scenario.name, scenario.seed, scenario.corridor.walls, scenario.run) == ("typed", 7, True, {})
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        scenario.robot.radius = 1.0
+    scenario.data["robot"]["radius"] = 0.5  # a view: it shows what the scenario holds now
+    assert scenario.robot.radius == 0.5
+    assert scenario.with_run(planner="frenet").run == {"planner": "frenet"}

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from dra_mppi_ros.configuration.errors import ConfigError
 from dra_mppi_ros.configuration.files import config_path, deep_merge
-from dra_mppi_ros.configuration.schema import Field, Schema, load_validated, load_yaml, schema_dataclass
+from dra_mppi_ros.configuration.schema import Field, Schema, load_validated, load_yaml, schema_dataclass, section_of
 from dra_mppi_ros.configuration.yaml_io import parse_yaml, parse_yaml_mapping
 
 __all__ = ["ConfigError", "Field", "Schema", "config_path", "deep_merge", "load_yaml", "load_validated", "parse_yaml",
-           "parse_yaml_mapping", "schema_dataclass"]
+           "parse_yaml_mapping", "schema_dataclass", "section_of"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 import os
@@ -183,6 +184,12 @@ def load_validated(path: Union[str, os.PathLike], schema: Schema, where: str = "
     return schema.validate(load_yaml(path), where=where, source=os.fspath(path))
 
 
+def section_of(cls: Any, values: Mapping[str, Any]) -> Any:
+    """``cls`` (a :func:`schema_dataclass`) from validated ``values``: lists become tuples, unknown keys are an
+    error (the schema rejected them already)."""
+    return cls(**{key: tuple(value) if isinstance(value, list) else value for key, value in values.items()})
+
+
 def schema_dataclass(schema: Schema) -> Any:
     """Class decorator: a frozen dataclass whose fields that ``schema`` knows take their defaults from it.
 
@@ -203,7 +210,10 @@ def schema_dataclass(schema: Schema) -> Any:
         for name in names:
             if name in schema.fields:
                 value = defaults[name]
-                setattr(cls, name, tuple(value) if isinstance(value, list) else value)
+                if isinstance(value, dict):  # a fresh copy per instance (a mapping section such as ``spawn``)
+                    setattr(cls, name, field(default_factory=lambda value=value: copy.deepcopy(value)))
+                else:
+                    setattr(cls, name, tuple(value) if isinstance(value, list) else value)
         return dataclass(frozen=True)(cls)
 
     return wrap

@@ -125,7 +125,7 @@ class RunRecording:
     @property
     def planner(self) -> str:
         """``/scenario``'s ``run.planner``, else the planner named in ``/planner/status``, else ''."""
-        name = (self.scenario.data.get("run") or {}).get("planner")
+        name = self.scenario.run.get("planner")
         if name:
             return str(name)
         return self.status.planners[0] if self.status.planners else ""
@@ -159,7 +159,7 @@ class RobotRecording:
         if self.status.planners:
             return self.status.planners[0]
         if self.scenario is not None:
-            return str((self.scenario.data.get("run") or {}).get("planner") or "")
+            return str(self.scenario.run.get("planner") or "")
         return ""
 
 

@@ -121,7 +121,7 @@ def _json_safe(values: Dict[str, Any]) -> Dict[str, Any]:
 def plan_dt_of(recording: RobotRecording, default: float) -> float:
     """The planner's step: the recorded run's (``/scenario`` ``run.planner_config.dt``), else ``default``."""
     if recording.scenario is not None:
-        planner = (recording.scenario.data.get("run") or {}).get("planner_config") or {}
+        planner = recording.scenario.run.get("planner_config") or {}
         if isinstance(planner, dict) and planner.get("dt"):
             return float(planner["dt"])
     return default

@@ -149,11 +149,11 @@ assert all(count_column(k) in FIELDS and all(coverage_column(a, k) in FIELDS for
 def score_recording(recording: RunRecording, config: Dict[str, Any]) -> RunScore:
     """All metrics of one run (definitions in the module docstring). ``config``: ``SCORING_SCHEMA`` dict."""
     scenario = recording.scenario
-    run = scenario.data.get("run") or {}
+    run = scenario.run
     odom = recording.odom
-    robot_radius = float(scenario.data["robot"]["radius"])
-    default_radius = float(scenario.data["pedestrians"]["radius"])
-    timeout = float(scenario.data["timeout"])
+    robot_radius = float(scenario.robot.radius)
+    default_radius = float(scenario.pedestrians.radius)
+    timeout = float(scenario.timeout)
     start = float(odom.stamps[0])
     rel = odom.stamps - start
 
@@ -170,12 +170,12 @@ def score_recording(recording: RunRecording, config: Dict[str, Any]) -> RunScore
     elapsed = end - start
     score = RunScore(
         file=recording.path,
-        scenario=str(scenario.data["name"]),
-        model=str(scenario.data["pedestrians"]["model"]),
-        pedestrians=int(scenario.data["pedestrians"]["count"]),
+        scenario=str(scenario.name),
+        model=str(scenario.pedestrians.model),
+        pedestrians=int(scenario.pedestrians.count),
         planner=recording.planner,
         uncertainty=_uncertainty(run),
-        seed=int(run.get("seed", scenario.data["seed"])),
+        seed=int(run.get("seed", scenario.seed)),
         index=int(run.get("index", -1)),
         reached_goal=reached_goal,
         task_duration=elapsed if reached_goal else NAN,

@@ -137,8 +137,8 @@ def score_robot_recording(recording: RobotRecording, config: Dict[str, Any]) -> 
     robot_config = config["robot"]
     odom = recording.odom
     if recording.scenario is not None:
-        data = recording.scenario.data
-        robot_radius, pedestrian_radius = float(data["robot"]["radius"]), float(data["pedestrians"]["radius"])
+        scenario = recording.scenario
+        robot_radius, pedestrian_radius = float(scenario.robot.radius), float(scenario.pedestrians.radius)
         radius_source = "scenario"
     else:
         robot_radius, pedestrian_radius = float(robot_config["robot_radius"]), float(robot_config["pedestrian_radius"])

@@ -125,9 +125,9 @@ def write_run_bag(
     Explicit ``predictions`` are recorded in stamp order, after the trajectories (a recorder writes messages
     as they arrive; the scorer rejects header stamps that go back in recording order)."""
     topics = tuple(topics)
-    radius = float(scenario.data["pedestrians"]["radius"])
-    planner = str((scenario.data.get("run") or {}).get("planner", ""))
-    frame = str(scenario.data["frame_id"])
+    radius = float(scenario.pedestrians.radius)
+    planner = str(scenario.run.get("planner", ""))
+    frame = str(scenario.frame_id)
     explicit = sorted(predictions, key=lambda p: p.stamp) if predictions is not None else None
     bag_times = (np.asarray(run.stamps, dtype=float) + receive_offset if receive_times is None
                  else np.asarray(receive_times, dtype=float).reshape(len(run.stamps)))

@@ -142,8 +142,8 @@ def campaign_tasks(scenarios: Sequence[Tuple[str, Scenario]], planners: Sequence
     configs = task_configs(planner_config)
     for index in range(runs):
         for _, scenario in scenarios:
-            name = scenario.data["name"]
-            base = scenario.data["seed"] if seed is None else seed
+            name = scenario.name
+            base = scenario.seed if seed is None else seed
             for planner in planners:
                 tasks.append(dict(scenario=scenario.data, planner=planner, estimator=None, seed=base + index,
                                   index=index, bag_path=bag_path(out, name, planner, index), **configs))
@@ -427,7 +427,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if args.shared_out:  # the workers write the bags themselves: a path valid whatever their folder
             config["out"] = os.path.abspath(config["out"])
         scenarios = [(p, load_scenario(p)) for p in (resolve_config_file(s) for s in config["scenarios"])]
-        names = [s.data["name"] for _, s in scenarios]
+        names = [s.name for _, s in scenarios]
         if len(set(names)) != len(names):
             raise ConfigError("scenarios: two scenarios share a name (%s); bags would collide" % ", ".join(names))
         planner_config = config["planner_config"] or config_path("planner.yaml")

@@ -415,13 +415,13 @@ def run_experiments(args: argparse.Namespace) -> int:
             raise ConfigError("--estimator: %r is not one of %s" % (args.estimator, ", ".join(risk.METHODS)))
     if args.runs < 1 or args.jobs < 1 or args.first_run < 0:
         raise ConfigError("--runs and --jobs must be >= 1 and --first-run >= 0")
-    base_seed = scenario.data["seed"] if args.seed is None else args.seed
+    base_seed = scenario.seed if args.seed is None else args.seed
     if base_seed < 0:
         raise ConfigError("--seed: must be >= 0, got %d" % base_seed)
     backend = backend_from_args(args, args.jobs)
     check_output_dir(args.out, "--out")
     os.makedirs(args.out, exist_ok=True)
-    name = scenario.data["name"]
+    name = scenario.name
     configs = task_configs(planner_config)
     out = os.path.abspath(args.out) if args.shared_out else args.out  # the workers' working folders differ
     tasks = [

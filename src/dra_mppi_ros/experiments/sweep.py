@@ -260,7 +260,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     if args.planner not in planner_names():
         raise ConfigError("--planner: %r is not one of %s" % (args.planner, ", ".join(planner_names())))
     scenarios = [load_scenario(scenario_file(s)) for s in args.scenario]
-    names = [s.data["name"] for s in scenarios]
+    names = [s.name for s in scenarios]
     if len(set(names)) != len(names):
         raise ConfigError("--scenario: a scenario is given twice")
     configs = grid([parse_param(p) for p in args.param])
@@ -281,11 +281,11 @@ def run_sweep(args: argparse.Namespace) -> int:
     for values in configs:
         slug = config_slug(values)
         for scenario in scenarios:
-            folder = os.path.join(args.out, slug, scenario.data["name"])
+            folder = os.path.join(args.out, slug, scenario.name)
             os.makedirs(folder, exist_ok=True)
             for i in range(args.runs):
-                bag = os.path.join(folder, bag_name(scenario.data["name"], args.planner, i))
-                bags.append((slug, scenario.data["name"], bag))
+                bag = os.path.join(folder, bag_name(scenario.name, args.planner, i))
+                bags.append((slug, scenario.name, bag))
                 if os.path.isfile(bag):
                     continue  # done by an earlier, interrupted sweep
                 tasks.append(dict(base, planner_config=planner_configs[slug], scenario=scenario.data,

@@ -161,7 +161,7 @@ class PlannerNode:
         validate, x_range, run = validate_planner_config, None, None
         if params["use_scenario"]:
             scenario = wait_for_scenario(params["scenario_timeout"])
-            x_range = (scenario.data["corridor"]["x_min"], scenario.data["corridor"]["x_max"])
+            x_range = (scenario.corridor.x_min, scenario.corridor.x_max)
             run = scenario.data.get("run")
 
             def validate(data: Dict[str, Any]) -> Dict[str, Any]:

@@ -88,7 +88,7 @@ def node_configs(args: argparse.Namespace, scenario_text: Optional[str], folder:
     scenario = None
     if scenario_text is not None:
         scenario = Scenario.from_yaml_text(scenario_text)
-        run = scenario.data.get("run") or {}
+        run = scenario.run
     if args.planner_config:
         planner = load_yaml(args.planner_config)
     elif isinstance(run.get("planner_config"), dict):
@@ -114,7 +114,7 @@ def node_configs(args: argparse.Namespace, scenario_text: Optional[str], folder:
         files["predictor_config"] = run["predictor_config"]
         predictor_name = args.predictor or str(run["predictor_config"].get("name") or predictor_name)
     elif scenario is not None and not args.predictor:
-        predictor_name = str(scenario.data["perception"]["predictor"])
+        predictor_name = str(scenario.perception.predictor)
     for name, config in files.items():
         path = os.path.join(folder, name.replace("_config", ".yaml"))
         with open(path, "w") as stream:

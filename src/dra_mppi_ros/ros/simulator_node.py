@@ -97,7 +97,7 @@ class SimulatorNode:
         self.params = params
         scenario_file = params["scenario_file"] or config_path("scenarios/corridor_4_unimodal.yaml")
         scenario = load_scenario(scenario_file)
-        self.seed = int(scenario.data["seed"] if params["seed"] < 0 else params["seed"])
+        self.seed = int(scenario.seed if params["seed"] < 0 else params["seed"])
         sim_config = simulator_config_for(scenario, params["config_file"] or None)
         plan_config = planner_config_for(scenario, params["planner_config"] or None, params["planner"] or None,
                                          params["estimator"] or None)
@@ -105,13 +105,13 @@ class SimulatorNode:
         self.world = SimulatedWorld.from_planner_config(scenario, sim_config, plan_config, self.seed)
         self.scenario = scenario
         # what the headless runner records for the same run (task.recorded_scenario), marked as a ROS run
-        tracked = scenario.data["perception"]["use_tracker"]
+        tracked = scenario.perception.use_tracker
         self.recorded = recorded_scenario(
             scenario, planner_config=plan_config, seed=self.seed, index=0, simulator_config=sim_config,
             tracker_config=tracker_config_for(scenario, _load(params["tracker_config"])) if tracked else None,
             predictor_config=predictor_config_for(scenario, _load(params["predictor_config"])), source="ros",
         )
-        self.frame = scenario.data["frame_id"]
+        self.frame = scenario.frame_id
         self.base_frame = params["base_frame"]
         self.sim_time = use_sim_time()
         self._command = (0.0, 0.0)
@@ -130,8 +130,8 @@ class SimulatorNode:
             self._connections(topic)  # an unknown topic is a configuration error, before any waiting
         self.scenario_pub.publish(conversions.string(self.recorded.to_yaml()))
         rospy.loginfo("%s: scenario %s (%d pedestrians, %s), seed %d, %s clock%s", rospy.get_name(),
-                      scenario.data["name"], scenario.data["pedestrians"]["count"],
-                      scenario.data["pedestrians"]["model"], self.seed, "simulated" if self.sim_time else "wall",
+                      scenario.name, scenario.pedestrians.count,
+                      scenario.pedestrians.model, self.seed, "simulated" if self.sim_time else "wall",
                       " x%.2f" % params["real_time_factor"] if self.sim_time else "")
 
     @classmethod
@@ -179,7 +179,7 @@ class SimulatorNode:
         self.wait_until_connected()
         world, scenario = self.world, self.scenario
         dt = world.dt
-        last_step = int(math.ceil(scenario.data["timeout"] / dt - 1e-9))
+        last_step = int(math.ceil(scenario.timeout / dt - 1e-9))
         rate = self.params["real_time_factor"] if self.sim_time else 1.0
         origin = self.params["time_offset"] if self.sim_time else rospy.Time.now().to_sec()
         wall_start = time.monotonic()
@@ -196,7 +196,7 @@ class SimulatorNode:
             when = t
             for pid in world.check(t):
                 rospy.logwarn("%s: collision with pedestrian %d at t = %.2f s", rospy.get_name(), pid, t)
-            if world.first_collision is not None and scenario.data["stop_on_collision"]:
+            if world.first_collision is not None and scenario.stop_on_collision:
                 outcome = "collision"
                 break
             if world.goal_reached():
@@ -235,7 +235,7 @@ class SimulatorNode:
             self.detection_pub.publish(conversions.pose_array(stamp, detections.positions, self.frame))
         if self.params["publish_markers"] and self.marker_pub.get_num_connections() > 0:
             items = markers.agent_markers(truth, "pedestrians")
-            items.append(markers.robot_marker(stamp, self.frame, state, self.scenario.data["robot"]["radius"]))
+            items.append(markers.robot_marker(stamp, self.frame, state, self.scenario.robot.radius))
             self.marker_pub.publish(markers.marker_array(items))
 
     def _log_outcome(self, outcome: str, t: float) -> None:

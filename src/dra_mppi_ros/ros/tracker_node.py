@@ -81,13 +81,12 @@ class TrackerNode:
         scenario: Optional[Scenario] = None
         if params["use_scenario"]:
             scenario = wait_for_scenario(params["scenario_timeout"])
-        perception = scenario.data["perception"] if scenario is not None else {}
         config = core_config(params, lambda data: TRACKER_SCHEMA.validate(data, where="tracker"), "tracker.yaml",
                              tracker_layer(scenario) if scenario is not None else None)
         input_kind = params["input"]
         if scenario is not None:
-            input_kind = "labelled" if perception["labelled"] else "unlabelled"
-        return cls(params, config, input_kind, relay=scenario is not None and not perception["use_tracker"])
+            input_kind = "labelled" if scenario.perception.labelled else "unlabelled"
+        return cls(params, config, input_kind, relay=scenario is not None and not scenario.perception.use_tracker)
 
     def _publish(self, snapshot: AgentSnapshot) -> None:
         self.pub.publish(conversions.agent_array(snapshot))

@@ -125,7 +125,7 @@ def run_episode(
     """
     wall_start = time.perf_counter()
     scenario = load_scenario(scenario)
-    seed = int(scenario.data["seed"] if seed is None else seed)
+    seed = int(scenario.seed if seed is None else seed)
     if seed < 0:
         raise ConfigError("seed: must be >= 0, got %d" % seed)
     sim_config = simulator_config_for(scenario, simulator_config)
@@ -133,7 +133,7 @@ def run_episode(
     perception = Perception(scenario, tracker_config, predictor_config)
     world = SimulatedWorld.from_planner_config(scenario, sim_config, plan_config, seed)
     mppi = make_planner(plan_config)
-    name = scenario.data["name"]
+    name = scenario.name
     outcome = EpisodeOutcome(scenario=name, planner=mppi.name, seed=seed, index=index, estimator=mppi.estimator_name,
                              bag_path=os.fspath(bag_path) if bag_path else "")
 
@@ -141,11 +141,11 @@ def run_episode(
                                  simulator_config=sim_config,
                                  tracker_config=perception.tracker_config if perception.use_tracker else None,
                                  predictor_config=perception.predictor.config)
-    frame = scenario.data["frame_id"]
+    frame = scenario.frame_id
     dt = scenario.sim_dt
     control_every = steps_per_period(scenario.control_dt, dt, "control_rate")
-    last_step = int(math.ceil(scenario.data["timeout"] / dt - 1e-9))
-    stop_on_collision = scenario.data["stop_on_collision"]
+    last_step = int(math.ceil(scenario.timeout / dt - 1e-9))
+    stop_on_collision = scenario.stop_on_collision
 
     command = (0.0, 0.0)
     compute_times = []

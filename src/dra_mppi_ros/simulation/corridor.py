@@ -33,8 +33,8 @@ class Corridor:
 
     @classmethod
     def from_scenario(cls, scenario) -> Corridor:
-        c = scenario.data["corridor"]
-        return cls(c["x_min"], c["x_max"], c["y_min"], c["y_max"], bool(c.get("walls", True)))
+        c = scenario.corridor
+        return cls(c.x_min, c.x_max, c.y_min, c.y_max, bool(c.walls))
 
     @property
     def width(self) -> float:

@@ -153,18 +153,18 @@ class Crowd:
 
         check_crowd(scenario)
         rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        peds = scenario.data["pedestrians"]
+        peds = scenario.pedestrians
         corridor = Corridor.from_scenario(scenario)
         config = dict(simulator_config or {})
         config.update(scenario.data.get("simulator") or {})
         params = SocialForceParameters.from_config(config, source="simulator")
-        layout = SpawnLayout.from_config(peds.get("spawn"), corridor, tuple(scenario.start[:2]),
+        layout = SpawnLayout.from_config(peds.spawn, corridor, tuple(scenario.start[:2]),
                                          robot_goal=tuple(scenario.goal))
-        count = int(peds["count"])
+        count = int(peds.count)
         positions, directions = layout.initial(count, rng)
         speed_distribution = {
-            "mean": peds["preferred_speed_mean"], "std": peds["preferred_speed_std"],
-            "low": peds["preferred_speed_min"], "high": peds["preferred_speed_max"],
+            "mean": peds.preferred_speed_mean, "std": peds.preferred_speed_std,
+            "low": peds.preferred_speed_min, "high": peds.preferred_speed_max,
         }
         speeds = draw_preferred_speeds(count, rng=rng, **speed_distribution)
         goals = layout.initial_goals(positions, directions)
@@ -176,11 +176,11 @@ class Crowd:
         velocities = speeds[:, None] * heading
         return cls(
             positions, velocities, goals, speeds,
-            dt=scenario.sim_dt, corridor=corridor, model=peds["model"], radius=peds["radius"], params=params,
-            noise_std=peds["noise_std"], noise_step=peds["noise_step"],
-            switch_probability=peds["switch_probability"], chain_step=peds["chain_step"],
-            diagonal_y_sign=peds["diagonal_y_sign"], rng=rng, directions=directions, layout=layout,
-            speed_distribution=speed_distribution, frame_id=scenario.data["frame_id"],
+            dt=scenario.sim_dt, corridor=corridor, model=peds.model, radius=peds.radius, params=params,
+            noise_std=peds.noise_std, noise_step=peds.noise_step,
+            switch_probability=peds.switch_probability, chain_step=peds.chain_step,
+            diagonal_y_sign=peds.diagonal_y_sign, rng=rng, directions=directions, layout=layout,
+            speed_distribution=speed_distribution, frame_id=scenario.frame_id,
         )
 
     # ---------------------------------------------------------------------------------- queries

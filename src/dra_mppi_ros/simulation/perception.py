@@ -61,9 +61,9 @@ class Perception:
 
     def __init__(self, scenario: Scenario, tracker_config: ConfigSource = None,
                  predictor_config: ConfigSource = None) -> None:
-        perception = scenario.data["perception"]
-        self.use_tracker = bool(perception["use_tracker"])
-        self.labelled = bool(perception["labelled"])
+        perception = scenario.perception
+        self.use_tracker = bool(perception.use_tracker)
+        self.labelled = bool(perception.labelled)
         self.tracker_config = tracker_config_for(scenario, tracker_config)
         self.tracker = MultiTargetTracker(self.tracker_config) if self.use_tracker else None
         self.predictor = make_predictor(predictor_config_for(scenario, predictor_config))

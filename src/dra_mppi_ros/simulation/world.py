@@ -38,9 +38,9 @@ class SimulatedWorld:
         crowd_seed, detector_seed = np.random.SeedSequence(seed).spawn(2)
         torch.manual_seed(seed)
         self.crowd = Crowd.from_scenario(scenario, sim_config, np.random.default_rng(crowd_seed))
-        perception = scenario.data["perception"]
-        self.labelled = bool(perception["labelled"])
-        self.detector = SimulatedDetector(perception["detection_noise_std"], self.labelled,
+        perception = scenario.perception
+        self.labelled = bool(perception.labelled)
+        self.detector = SimulatedDetector(perception.detection_noise_std, self.labelled,
                                           np.random.default_rng(detector_seed))
         self.model = model
         start = scenario.start

@@ -21,12 +21,12 @@ from __future__ import annotations
 import copy
 import os
 from dataclasses import dataclass
-from typing import Any, Dict, Optional, Union
+from typing import Any, Dict, Optional, Tuple, Union
 
 import numpy as np
 import yaml
 
-from dra_mppi_ros.configuration import ConfigError, Field, Schema, load_yaml, parse_yaml
+from dra_mppi_ros.configuration import ConfigError, Field, Schema, load_yaml, parse_yaml, schema_dataclass, section_of
 
 ROBOT_SCHEMA = Schema(
     {
@@ -113,6 +113,59 @@ SCENARIO_SCHEMA = Schema(
 )
 
 
+@schema_dataclass(ROBOT_SCHEMA)
+class RobotSection:
+    """The scenario's ``robot`` section (typed; defaults and docs: :data:`ROBOT_SCHEMA`)."""
+
+    start: Tuple[float, float, float]
+    goal: Tuple[float, float]
+    goal_tolerance: float
+    radius: float
+    v_ref: float
+
+
+@schema_dataclass(CORRIDOR_SCHEMA)
+class CorridorSection:
+    """The scenario's ``corridor`` section (typed; :data:`CORRIDOR_SCHEMA`)."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    walls: bool
+
+
+@schema_dataclass(PEDESTRIAN_SCHEMA)
+class PedestrianSection:
+    """The scenario's ``pedestrians`` section (typed; :data:`PEDESTRIAN_SCHEMA`; ``spawn`` is the simulator's)."""
+
+    count: int
+    model: str
+    radius: float
+    noise_std: float
+    preferred_speed_mean: float
+    preferred_speed_std: float
+    preferred_speed_min: float
+    preferred_speed_max: float
+    switch_probability: float
+    chain_step: float
+    noise_step: float
+    diagonal_y_sign: int
+    spawn: Dict[str, Any]
+
+
+@schema_dataclass(PERCEPTION_SCHEMA)
+class PerceptionSection:
+    """The scenario's ``perception`` section (typed; :data:`PERCEPTION_SCHEMA`)."""
+
+    detection_noise_std: float
+    labelled: bool
+    use_tracker: bool
+    predictor: str
+    tracker_overrides: Dict[str, Any]
+    predictor_overrides: Dict[str, Any]
+
+
 def check_task(values: Dict[str, Any]) -> None:
     """Checks across the task's keys of a schema-validated scenario; a :class:`ConfigError` names the user's key."""
     c = values["corridor"]
@@ -169,6 +222,49 @@ class Scenario:
         data = copy.deepcopy(self.data)
         data["run"] = dict(data.get("run") or {}, **fields)
         return Scenario(data)
+
+    # ---- typed sections (built from ``data`` on each access, so they always show what it holds) ----------
+    @property
+    def name(self) -> str:
+        return str(self.data["name"])
+
+    @property
+    def seed(self) -> int:
+        """Base seed (run i uses seed + i)."""
+        return int(self.data["seed"])
+
+    @property
+    def timeout(self) -> float:
+        return float(self.data["timeout"])
+
+    @property
+    def frame_id(self) -> str:
+        return str(self.data["frame_id"])
+
+    @property
+    def stop_on_collision(self) -> bool:
+        return bool(self.data["stop_on_collision"])
+
+    @property
+    def robot(self) -> RobotSection:
+        return section_of(RobotSection, self.data["robot"])
+
+    @property
+    def corridor(self) -> CorridorSection:
+        return section_of(CorridorSection, self.data["corridor"])
+
+    @property
+    def pedestrians(self) -> PedestrianSection:
+        return section_of(PedestrianSection, self.data["pedestrians"])
+
+    @property
+    def perception(self) -> PerceptionSection:
+        return section_of(PerceptionSection, self.data["perception"])
+
+    @property
+    def run(self) -> Dict[str, Any]:
+        """The run section (planner, seed, index, estimator, effective configs; empty for a scenario file)."""
+        return dict(self.data.get("run") or {})
 
     # ---- task geometry -------------------------------------------------------------------------
     @property
