@@ -5,7 +5,8 @@
 # (30 runs per cell, seeds 5000+), so that this one stays the paper's and `make experiments` stays feasible:
 #   make experiments ARGS="--config config/experiments_stress.yaml"
 runs: 100                    # runs per scenario x planner (paper: 100)
-seed: null                   # base seed, run i uses seed + i; null: each scenario's own seed
+seed: 20000                  # base seed, run i uses seed + i: seeds no tuning or validation run of this project used (the
+                             # first wave tuned on 0-99, the sweeps on 1000+, their validation used 5000+; docs/results/sweep.md)
 jobs: 2                      # parallel run processes (0: one per CPU)
 planners: [dra_mppi, vanilla_mppi, sh_mpc, frenet]   # the paper's four (Tables I and II)
 scenarios:                   # Table I: 4, 8, 12 pedestrians uni-modal; Table II: 8 pedestrians multi-modal

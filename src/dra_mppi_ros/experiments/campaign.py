@@ -65,7 +65,8 @@ from dra_mppi_ros.task import Scenario
 EXPERIMENTS_SCHEMA = Schema(
     {
         "runs": Field("int", 100, "runs per scenario x planner (paper: 100)", minimum=1),
-        "seed": Field("int", None, "base seed, run i uses seed + i; null: each scenario's seed", minimum=0,
+        "seed": Field("int", 20000, "base seed, run i uses seed + i (20000: seeds no tuning used); null: each "
+                      "scenario's seed", minimum=0,
                       nullable=True),
         "jobs": Field("int", 2, "parallel run processes (0: one per CPU)", minimum=0),
         "planners": Field("list", ["dra_mppi", "vanilla_mppi", "sh_mpc", "frenet"], "registered planners", item="str"),
@@ -389,7 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="run_paper_experiments",
         description="Run the paper's comparison (100 runs each of 4/8/12 pedestrians uni-modal and 8 multi-modal, "
-                    "dra_mppi and vanilla_mppi), score the bags and write RESULTS.md.",
+                    "the four planners dra_mppi, vanilla_mppi, sh_mpc, frenet; seeds 20000 + i), score the bags and "
+                    "write RESULTS.md (default config/experiments.yaml; resumable with --skip-existing).",
     )
     parser.add_argument("--config", help="experiments YAML (default config/experiments.yaml)")
     parser.add_argument("--runs", type=int, help="runs per scenario x planner (default: config, 100)")
