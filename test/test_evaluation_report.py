@@ -250,3 +250,15 @@ def test_report_written_with_tables_figures_and_provenance(tmp_path):
     text = results.read_text()
     assert "## Analysis\n\nVanilla collides because it grazes the mean predictions.\n" in text
     assert text.index("## Analysis") < text.index("## Runner and scorer agree")
+
+
+def test_quick_mode_is_twenty_runs_per_cell_and_keeps_the_committed_report():
+    from dra_mppi_ros.experiments.campaign import build_parser, campaign_config
+
+    full = campaign_config(build_parser().parse_args([]))
+    quick = campaign_config(build_parser().parse_args(["--quick"]))
+    assert (full["runs"], quick["runs"]) == (100, 20)
+    assert full["results"] == "RESULTS.md" and quick["results"] != full["results"]
+    assert quick["out"] != full["out"] and quick["plots"] != full["plots"]
+    assert quick["planners"] == full["planners"] and quick["seed"] == full["seed"] == 20000
+    assert campaign_config(build_parser().parse_args(["--quick", "--runs", "5"]))["runs"] == 5

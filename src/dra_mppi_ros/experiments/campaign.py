@@ -395,6 +395,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--config", help="experiments YAML (default config/experiments.yaml)")
     parser.add_argument("--runs", type=int, help="runs per scenario x planner (default: config, 100)")
+    parser.add_argument("--quick", action="store_true",
+                        help="development mode: %d runs per cell (unless --runs), the report to build/quick/ "
+                             "(unless --results / --plots / --out), so the committed report stays the full one"
+                             % QUICK_RUNS)
     parser.add_argument("--jobs", type=int, help="parallel processes (default: config, 2; 0: one per CPU)")
     parser.add_argument("--out", help="bag folder (default: config, results/bags)")
     parser.add_argument("--results", help="report file (default: config, RESULTS.md)")
@@ -409,21 +413,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: ``--quick``: runs per cell and where its bags and report go.
+QUICK_RUNS = 20
+QUICK_FOLDER = os.path.join("build", "quick")
+
+
 def _split(text: Optional[str]) -> Optional[List[str]]:
     return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
+
+
+def campaign_config(args: argparse.Namespace) -> Dict[str, Any]:
+    """The validated campaign config: the experiments YAML, then ``--quick``, then the other options."""
+    config = load_experiments_config(args.config)
+    if args.quick:
+        config.update(runs=QUICK_RUNS, out=os.path.join(QUICK_FOLDER, "bags"),
+                      results=os.path.join(QUICK_FOLDER, "RESULTS.md"), plots=os.path.join(QUICK_FOLDER, "plots"))
+    for key in ("runs", "jobs", "out", "results", "plots", "seed"):
+        if getattr(args, key) is not None:
+            config[key] = getattr(args, key)
+    config["planners"] = _split(args.planners) or config["planners"]
+    config["scenarios"] = _split(args.scenarios) or config["scenarios"]
+    return EXPERIMENTS_SCHEMA.validate(config, source="run_paper_experiments")
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     try:
-        config = load_experiments_config(args.config)
-        for key in ("runs", "jobs", "out", "results", "plots", "seed"):
-            if getattr(args, key) is not None:
-                config[key] = getattr(args, key)
-        config["planners"] = _split(args.planners) or config["planners"]
-        config["scenarios"] = _split(args.scenarios) or config["scenarios"]
-        config = EXPERIMENTS_SCHEMA.validate(config, source="run_paper_experiments")
+        config = campaign_config(args)
         jobs = config["jobs"] or os.cpu_count() or 1
         backend = backend_from_args(args, jobs)
         if args.shared_out:  # the workers write the bags themselves: a path valid whatever their folder
