@@ -1,13 +1,15 @@
 # The stress suite (head-on, dense, fast, oblivious, narrow, multimodal) and the open-space scenarios, beside the paper's four (config/experiments.yaml):
 #   scripts/run_paper_experiments --config config/experiments_stress.yaml [--runs 100]
 #   make experiments ARGS="--config config/experiments_stress.yaml"
-# Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign). 30 runs per cell keep it at ~20 min on 2
-# idle cores (10 scenarios x 2 planners x 30 runs, ~3.5 s per run); pass --runs 100 for the issue's targets.
-# Seeds 5000 + i: not used by any tuning sweep (docs/results/sweep.md tunes on seeds 1000 + i).
+# Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign). 30 runs per cell: 10 scenarios x 4 planners
+# x 30 = 1200 runs; on 2 idle cores about 1.5 h (the MPPI planners ~1.5 s per run and process, sh_mpc and frenet
+# ~10 s); --planners dra_mppi,vanilla_mppi for the two MPPI rows in ~20 min; --runs 100 for the targets' cells.
+# Seeds 20000 + i, as the paper's campaign: no tuning or validation run of this project used them (the sweeps
+# tune on 1000 + i and validated on 5000 + i, docs/results/sweep.md).
 runs: 30                     # runs per scenario x planner (--runs 100 for the targets' cells)
-seed: 5000                   # base seed, run i uses seed + i (unseen by tuning)
+seed: 20000                  # base seed, run i uses seed + i (unseen by tuning and validation)
 jobs: 2                      # parallel run processes (0: one per CPU)
-planners: [dra_mppi, vanilla_mppi]
+planners: [dra_mppi, vanilla_mppi, sh_mpc, frenet]
 scenarios:
   - scenarios/stress_headon_12.yaml       # 12 pedestrians, all oncoming
   - scenarios/stress_dense_16.yaml
@@ -23,5 +25,5 @@ planner_config: null         # planner YAML; null: config/planner.yaml (planner_
 out: results/bags_stress     # bags: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)
 results: docs/results/stress/RESULTS_stress.md  # the stress report (RESULTS.md stays the paper's)
 plots: docs/results/stress   # box plots and CSV tables referenced from the stress report
-seconds_per_run: 4.0         # one run's wall time in one process, for the first estimate
+seconds_per_run: 6.0         # one run's wall time in one process (mean over the four planners), for the first estimate
 clear_margin: 10.0           # "clearly higher" success rate in the report's checks: at least this many points
