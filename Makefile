@@ -67,7 +67,7 @@ demo: setup
 	$(ROSENV) && $(PY) scripts/demo $(ARGS)
 
 experiments: setup
-	$(ROSENV) && $(PY) scripts/run_paper_experiments $(ARGS)  # e.g. make experiments ARGS="--runs 10"
+	$(ROSENV) && $(PY) scripts/run_paper_experiments $(ARGS)  # e.g. make experiments ARGS="--quick"
 
 benchmark: setup
 	$(ROSENV) && $(PY) scripts/benchmark_planner

@@ -2,7 +2,8 @@
 # Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign). Paths relative to the working
 # directory, except scenarios and planner_config, which are looked up in config/ when not found there.
 # The stress suite and the open-space scenarios are a second campaign, config/experiments_stress.yaml
-# (30 runs per cell, seeds 5000+), so that this one stays the paper's and `make experiments` stays feasible:
+# (30 runs per cell, the four planners, seeds 20000+), so that this one stays the paper's and `make experiments`
+# stays feasible:
 #   make experiments ARGS="--config config/experiments_stress.yaml"
 runs: 100                    # runs per scenario x planner (paper: 100)
 seed: 20000                  # base seed, run i uses seed + i: seeds no tuning or validation run of this project used (the

@@ -262,3 +262,11 @@ def test_quick_mode_is_twenty_runs_per_cell_and_keeps_the_committed_report():
     assert quick["out"] != full["out"] and quick["plots"] != full["plots"]
     assert quick["planners"] == full["planners"] and quick["seed"] == full["seed"] == 20000
     assert campaign_config(build_parser().parse_args(["--quick", "--runs", "5"]))["runs"] == 5
+
+
+def test_quick_runs_of_two_campaigns_stay_apart():
+    from dra_mppi_ros.experiments.campaign import build_parser, campaign_config
+
+    paper = campaign_config(build_parser().parse_args(["--quick"]))
+    stress = campaign_config(build_parser().parse_args(["--quick", "--config", "config/experiments_stress.yaml"]))
+    assert paper["results"] != stress["results"] and paper["out"] != stress["out"]

@@ -396,8 +396,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", help="experiments YAML (default config/experiments.yaml)")
     parser.add_argument("--runs", type=int, help="runs per scenario x planner (default: config, 100)")
     parser.add_argument("--quick", action="store_true",
-                        help="development mode: %d runs per cell (unless --runs), the report to build/quick/ "
-                             "(unless --results / --plots / --out), so the committed report stays the full one"
+                        help="development mode: %d runs per cell (unless --runs), bags and report in "
+                             "build/quick/CONFIG/ (unless --results / --plots / --out), so the committed report "
+                             "stays the full one"
                              % QUICK_RUNS)
     parser.add_argument("--jobs", type=int, help="parallel processes (default: config, 2; 0: one per CPU)")
     parser.add_argument("--out", help="bag folder (default: config, results/bags)")
@@ -425,9 +426,10 @@ def _split(text: Optional[str]) -> Optional[List[str]]:
 def campaign_config(args: argparse.Namespace) -> Dict[str, Any]:
     """The validated campaign config: the experiments YAML, then ``--quick``, then the other options."""
     config = load_experiments_config(args.config)
-    if args.quick:
-        config.update(runs=QUICK_RUNS, out=os.path.join(QUICK_FOLDER, "bags"),
-                      results=os.path.join(QUICK_FOLDER, "RESULTS.md"), plots=os.path.join(QUICK_FOLDER, "plots"))
+    if args.quick:  # build/quick/<config's name>/: the paper's and the stress campaign's quick runs stay apart
+        folder = os.path.join(QUICK_FOLDER, os.path.splitext(os.path.basename(args.config or "experiments.yaml"))[0])
+        config.update(runs=QUICK_RUNS, out=os.path.join(folder, "bags"), results=os.path.join(folder, "RESULTS.md"),
+                      plots=os.path.join(folder, "plots"))
     for key in ("runs", "jobs", "out", "results", "plots", "seed"):
         if getattr(args, key) is not None:
             config[key] = getattr(args, key)

@@ -47,6 +47,7 @@ from dra_mppi_ros.simulation.checks import load_scenario
 from dra_mppi_ros.simulation.closed_loop import simulator_config_for
 from dra_mppi_ros.simulation.world import SimulatedWorld
 from dra_mppi_ros.task import planner_config_for, predictor_config_for, recorded_scenario, tracker_config_for
+from dra_mppi_ros.tracking import TRACKER_SCHEMA
 from dra_mppi_ros.types import AgentSnapshot, AgentState
 
 SIMULATOR_NODE_SCHEMA = Schema(
@@ -106,9 +107,11 @@ class SimulatorNode:
         self.scenario = scenario
         # what the headless runner records for the same run (task.recorded_scenario), marked as a ROS run
         tracked = scenario.perception.use_tracker
+        tracker_config = tracker_config_for(scenario, _load(params["tracker_config"]))
+        TRACKER_SCHEMA.validate(tracker_config, where="tracker")  # a bad tracker layer fails here, as headless
         self.recorded = recorded_scenario(
             scenario, planner_config=plan_config, seed=self.seed, index=0, simulator_config=sim_config,
-            tracker_config=tracker_config_for(scenario, _load(params["tracker_config"])) if tracked else None,
+            tracker_config=tracker_config if tracked else None,
             predictor_config=predictor_config_for(scenario, _load(params["predictor_config"])), source="ros",
         )
         self.frame = scenario.frame_id

@@ -1,8 +1,8 @@
 """Social-force crowd simulation, the paper's corridor scenarios and headless closed-loop runs.
 
 Modules (imported explicitly; this package imports nothing). The scenario type (the ``/scenario``
-contract) is :class:`dra_mppi_ros.task.Scenario`; only the simulator node and the experiments layer import
-this package.
+contract) is :class:`dra_mppi_ros.task.Scenario`; only the simulator node and the apps import
+this package (and the apps: experiments/, bench/).
 
 - :mod:`.checks`: ``load_scenario`` and ``check_crowd``, the simulator's checks of a scenario's crowd
   sections (spawn layout and capacity, social-force overrides);

@@ -47,6 +47,7 @@ from dra_mppi_ros.types import AgentSnapshot
 #: Episode outcomes; ``failed``: the run raised (set by the runner).
 OUTCOMES = ("success", "collision", "timeout", "failed")
 
+
 @dataclass
 class EpisodeOutcome:
     """What one run did. Times in simulated seconds except ``wall_time`` (s) and ``compute_time_ms``."""

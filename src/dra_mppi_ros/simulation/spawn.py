@@ -160,7 +160,8 @@ class SpawnLayout:
         """``(positions [count, 2], directions [count])`` of the initial crowd; direction +1 walks +x.
 
         The first ``round(count * forward_fraction)`` pedestrians walk +x, the others -x. Raises
-        :class:`ConfigError` when ``count`` exceeds :meth:`capacity` (a validated scenario never does).
+        :class:`ConfigError` when ``count`` exceeds :meth:`capacity` (a scenario loaded with
+        :func:`.checks.load_scenario` never does).
         """
         count = int(count)
         capacity = self.capacity()

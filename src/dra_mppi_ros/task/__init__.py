@@ -4,7 +4,7 @@
 - :mod:`.components`: the scenario → component config layering (planner, tracker, predictor: one
   function each) and :func:`recorded_scenario`, the ``/scenario`` of a run.
 
-The simulator's own checks of a scenario's crowd sections are :func:`dra_mppi_ros.simulation.load_scenario`.
+The simulator's own checks of a scenario's crowd sections are :func:`dra_mppi_ros.simulation.checks.load_scenario`.
 """
 
 from dra_mppi_ros.task.components import (

@@ -1,9 +1,11 @@
 """The scenario → component config layering (one function per component) and the recorded scenario.
 
 Every component's config of a run is its base file (``config/<component>.yaml``, or a path or mapping
-given instead), then what the scenario says about that component, then (ROS) the node's ``~config``
-overrides. The headless loop, the simulator node and the robot's nodes all layer with these functions,
-so a ROS run and a headless run of one scenario configure their planner, tracker and predictor alike:
+given instead), then what the scenario says about that component; a ROS node merges its ``~config``
+overrides after the scenario's layer (tracker, predictor) or, for the planner, into the base before it
+(so the task of the scenario, its path and walls, always wins on the planner). The headless loop, the
+simulator node and the robot's nodes all layer with these functions, so a ROS run and a headless run of
+one scenario configure their planner, tracker and predictor alike:
 
 - :func:`planner_config_for`: base, then the task (reference path start → goal, goal tolerance, v_ref,
   robot radius, corridor walls unless ``corridor.walls`` is false), then ``planner`` / ``estimator`` when

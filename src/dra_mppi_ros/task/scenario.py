@@ -9,7 +9,7 @@ Robot nodes, the scorer and the headless loop read the same type; nothing here i
 Beyond the schema, :meth:`Scenario.from_dict` checks what the task's keys mean together: the corridor's
 bounds are ordered and the robot's start and goal lie in the corridor. The crowd's own sections
 (``pedestrians.spawn``, ``simulator``: where the simulated pedestrians spawn and how they move) are the
-simulator's to check: :func:`dra_mppi_ros.simulation.load_scenario` (what everything that simulates
+simulator's to check: :func:`dra_mppi_ros.simulation.checks.load_scenario` (what everything that simulates
 loads a scenario with) adds those checks (the spawn layout is valid and holds ``pedestrians.count``, the
 social-force overrides are valid, a circle crossing has unimodal walkers). ``corridor.walls: false``
 makes the corridor open space (CrowdNav-style scenarios). Errors name the scenario's own keys
