@@ -180,7 +180,6 @@ def _uncull(planner: Any) -> None:
     for estimator in seen:
         if isinstance(estimator, ExactEstimator):
             estimator.cull = False
-            estimator._kernel = None
 
 
 def _percentiles(times: Sequence[float]) -> Dict[str, float]:

@@ -346,5 +346,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("sweep: error: %s" % exc, file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        from dra_mppi_ros.experiments.runner import INTERRUPTED_STATUS
+
         print("sweep: interrupted", file=sys.stderr)
-        return 130
+        return INTERRUPTED_STATUS

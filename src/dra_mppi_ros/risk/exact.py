@@ -135,10 +135,19 @@ class ExactEstimator(RiskEstimator):
         if chunk < 1:
             raise ValueError("chunk must be positive")
         self.chunk = int(chunk)
-        self.cull = bool(cull)
         self.stats: Dict[str, int] = {"candidates": 0, "pairs_near": 0, "evaluated": 0}
+        self.cull = cull
+
+    @property
+    def cull(self) -> bool:
+        """Whether entries below the bound are culled; False evaluates every entry on the torch path."""
+        return self._cull
+
+    @cull.setter
+    def cull(self, value: bool) -> None:
+        self._cull = bool(value)
         on_cpu = self.device is None or self.device.type == "cpu"
-        self._kernel = cpu_kernel() if on_cpu and self.cull else None
+        self._kernel = cpu_kernel() if on_cpu and self._cull else None  # the compiled path culls
 
     def agent_probabilities(self, inputs: MixtureInputs) -> torch.Tensor:
         """Per-agent collision probability P^o [K, T, N_o]."""
