@@ -92,3 +92,20 @@ def test_an_unknown_planner_name_is_a_config_error_listing_the_registered_ones()
 
     with pytest.raises(ConfigError, match="planner: 'no_such_planner' is not one of 'dra_mppi', 'vanilla_mppi'"):
         validate_planner_config({"planner": "no_such_planner"})
+
+
+def test_the_plan_shares_the_samples_estimator_when_the_methods_agree():
+    """``plan_estimator`` equal to (or defaulting to) ``estimator`` is one instance, whose input cache then serves
+    the plan's call; a different method is its own estimator."""
+    from dra_mppi_ros.planning.critics import RiskCritic
+    from dra_mppi_ros.planning.registry import make_planner
+
+    def risk(cfg):
+        planner = make_planner(validate_planner_config(cfg))
+        return next(c for c in planner.critics if isinstance(c, RiskCritic))
+
+    same = risk({"estimator": "exact", "plan_estimator": "exact"})
+    assert same.plan_estimator is same.estimator and same.for_plan() is same
+    assert risk({"estimator": "exact", "plan_estimator": None}).plan_estimator is not None
+    other = risk({"estimator": "grid", "plan_estimator": "exact"})
+    assert other.plan_estimator is not other.estimator and other.plan_method == "exact"

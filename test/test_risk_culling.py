@@ -156,3 +156,28 @@ def test_input_cache_reuses_only_unchanged_tensors():
     bad[0, 0, 0, 0] = float("nan")
     with pytest.raises(ValueError):
         est(positions, bad, covs, weights, radius)
+
+
+def test_the_pair_table_is_reused_only_for_the_same_prediction():
+    """The compiled path keeps its per-pair table for the next call on the same prediction tensors (the planner's
+    samples then plan); new rollouts, a new prediction or one changed in place give the fresh estimator's CP."""
+    rng = np.random.default_rng(23)
+    scene = crowd_scene(rng, agents=10, modes=4, anisotropic=False, rollouts=60, horizon=10)
+    positions, means, covariances, weights, radius = (torch.as_tensor(np.asarray(x)) if not isinstance(x, float)
+                                                      else x for x in scene.arrays)
+    shared = make_estimator("exact", dtype=torch.float64)
+
+    def fresh(*arrays):
+        return make_estimator("exact", dtype=torch.float64)(*arrays)
+
+    first = shared(positions, means, covariances, weights, radius)
+    assert torch.equal(first, fresh(positions, means, covariances, weights, radius))
+    moved = positions + torch.tensor([0.4, -0.3], dtype=positions.dtype)
+    assert torch.equal(shared(moved, means, covariances, weights, radius),
+                       fresh(moved, means, covariances, weights, radius))
+    covariances.mul_(2.0)  # in place: the cached table must not be used
+    widened = shared(positions, means, covariances, weights, radius)
+    assert torch.equal(widened, fresh(positions, means, covariances, weights, radius))
+    assert not torch.equal(widened, first)
+    other = covariances.clone() * 0.5
+    assert torch.equal(shared(positions, means, other, weights, radius), first)

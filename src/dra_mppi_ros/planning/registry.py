@@ -95,7 +95,14 @@ class MppiCritics:
                 keep = old is not None and old.method == method
                 estimator = old.estimator if keep else _estimator(method, cfg, device, dtype)
                 plan_keep = old is not None and old.plan_method == plan_method
-                plan_estimator = old.plan_estimator if plan_keep else _estimator(plan_method, cfg, device, dtype)
+                if plan_method == method:
+                    # One instance for both: its input cache then serves the plan's call from the samples' one
+                    # (the estimators are deterministic functions of their inputs, so results are unchanged).
+                    plan_estimator = estimator
+                elif plan_keep and old.plan_estimator is not old.estimator:
+                    plan_estimator = old.plan_estimator
+                else:
+                    plan_estimator = _estimator(plan_method, cfg, device, dtype)
                 critic: Critic = RiskCritic(estimator, plan_estimator, method, plan_method)
             elif name == "proximity":
                 critic = ProximityCritic(cfg["agents"]["vanilla_prediction"])

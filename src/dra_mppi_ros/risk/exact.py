@@ -91,7 +91,7 @@ _BUCKET_LIMITS = tuple((degree, min(max_y, disc_mass.SERIES_MAX_Y)) for degree, 
 _INV_FACTORIALS = np.array([1.0 / math.factorial(n) for n in range(disc_mass.SERIES_DEGREES[-1] + 1)])
 
 
-def cpu_kernel() -> Optional[Tuple[Callable[..., int], Callable[..., int]]]:
+def cpu_kernel() -> Optional[Tuple[Callable[..., Any], ...]]:
     """The compiled CPU kernel of :mod:`.exact_kernel` (compiled once per process, at the first estimator's
     construction), or None when numba is not importable or cannot compile here (then the torch path runs)."""
     if "kernel" not in _KERNEL_STATE:
@@ -205,17 +205,22 @@ class ExactEstimator(RiskEstimator):
         survival = (1.0 - per_agent).prod(dim=1)  # [T, K]
         return (1.0 - survival).clamp_(0.0, 1.0).t().contiguous()
 
-    def _kernel_path(self, inputs: MixtureInputs, per_agent: bool) -> torch.Tensor:
-        """The compiled path (:mod:`.exact_kernel`, float64 inside): the joint CP [K, T] or, with
-        ``per_agent``, P^o laid out [T, N_o, K]."""
-        listing, accumulate = self._kernel
-        k, steps, n_q, n_o = inputs.num_rollouts, inputs.horizon, inputs.num_modes, inputs.num_agents
+    def _pair_table(self, inputs: MixtureInputs) -> Dict[str, np.ndarray]:
+        """What the compiled path needs of every (step, mode) pair g = t * Q + i that does not depend on the
+        rollouts or the origin (kernel kind, series degree and coefficients, variances, axes, reach), float64.
+
+        Kept for the next call while ``inputs`` carries the very covariance tensor of this one (the input
+        cache of :func:`.inputs.prepare_inputs` hands the same objects to the samples' and the plan's call
+        of one step), so the plan's CP pays only its own culling and loop."""
+        cached = self.__dict__.get("_pairs")
+        key = (inputs.covariances, inputs.covariances._version, inputs.weights, inputs.weights._version,
+               inputs.num_agents)
+        if (cached is not None and all(a is b if isinstance(a, torch.Tensor) else a == b
+                                       for a, b in zip(cached[0], key))
+                and torch.equal(cached[1], inputs.radius) and torch.equal(cached[2], inputs.agent)):
+            return cached[3]
+        steps, n_q, n_o = inputs.horizon, inputs.num_modes, inputs.num_agents
         sigmas = cull_sigmas(n_o)
-        q64 = inputs.positions.detach().to(torch.float64).numpy()
-        qx = np.ascontiguousarray(q64[:, :, 0].T)  # [T, K]
-        qy = np.ascontiguousarray(q64[:, :, 1].T)
-        # Pairs g = t * Q + i (step t, active mode i), step-major.
-        mu = inputs.means.detach().to(torch.float64).numpy().transpose(1, 0, 2).reshape(-1, 2)
         cv = inputs.covariances.detach().to(torch.float64).numpy().transpose(1, 0, 2, 3).reshape(-1, 2, 2)
         a, b, c = cv[:, 0, 0], cv[:, 0, 1], cv[:, 1, 1]
         trace = a + c
@@ -226,8 +231,53 @@ class ExactEstimator(RiskEstimator):
         spread = np.sqrt((0.5 * (a - c)) ** 2 + b * b)
         var = np.maximum(half_trace, floor)
         major_std = np.sqrt(np.maximum(half_trace + spread, floor))
+        minor_std = np.sqrt(np.maximum(half_trace - spread, floor))
         reach = r + sigmas * np.where(iso, np.sqrt(var), major_std)
-        step = np.repeat(np.arange(steps, dtype=np.int64), n_q)
+        angle = 0.5 * np.arctan2(2.0 * b, a - c)
+        y = r * r / (2.0 * var)
+        kind = np.full(iso.size, _KERNEL_ANISOTROPIC, dtype=np.int64)
+        degree = np.zeros(iso.size, dtype=np.int64)
+        series = iso & (y <= disc_mass.SERIES_MAX_Y)
+        remaining = series.copy()
+        for bucket_degree, max_y in _BUCKET_LIMITS:
+            band = remaining & (y <= max_y)
+            degree[band] = bucket_degree
+            remaining &= ~band
+        kind[series] = _KERNEL_SERIES
+        left = iso & ~series
+        for row, (min_y, _) in enumerate(disc_mass.HERMITE_NODES):
+            band = left & (y >= min_y)
+            degree[band] = row
+            kind[band] = _KERNEL_HERMITE
+            left &= ~band
+        if bool(left.any()):
+            raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
+        coef = np.zeros((iso.size, disc_mass.SERIES_DEGREES[-1] + 1))
+        # P(n+1, y) / n! up to each series pair's degree: the kernel's Horner chain then needs no division.
+        self._kernel[2](y, degree, kind, _INV_FACTORIALS, coef)
+        table = {
+            "r": r, "var": var, "reach": reach, "major_std": major_std, "minor_std": minor_std,
+            "ex": -np.sin(angle), "ey": np.cos(angle), "kind": kind, "degree": degree, "coef": coef,
+            "step": np.repeat(np.arange(steps, dtype=np.int64), n_q),
+            "weight": np.tile(inputs.weights.detach().to(torch.float64).numpy(), steps),
+            "agent": np.tile(inputs.agent.numpy(), steps),
+        }
+        self._pairs = (key, inputs.radius.clone(), inputs.agent.clone(), table)
+        return table
+
+    def _kernel_path(self, inputs: MixtureInputs, per_agent: bool) -> torch.Tensor:
+        """The compiled path (:mod:`.exact_kernel`, float64 inside): the joint CP [K, T] or, with
+        ``per_agent``, P^o laid out [T, N_o, K]."""
+        listing, accumulate = self._kernel[:2]
+        k, steps, n_q, n_o = inputs.num_rollouts, inputs.horizon, inputs.num_modes, inputs.num_agents
+        sigmas = cull_sigmas(n_o)
+        pairs = self._pair_table(inputs)
+        q64 = inputs.positions.detach().to(torch.float64).numpy()
+        qx = np.ascontiguousarray(q64[:, :, 0].T)  # [T, K]
+        qy = np.ascontiguousarray(q64[:, :, 1].T)
+        # Pairs g = t * Q + i (step t, active mode i), step-major.
+        mu = inputs.means.detach().to(torch.float64).numpy().transpose(1, 0, 2).reshape(-1, 2)
+        step, reach = pairs["step"], pairs["reach"]
         # (step, mode) pairs that no rollout of their step can reach: the mean is r + k σ_major or more from
         # the rollouts' bounding box, hence from every disc (see cull_sigmas).
         low = np.stack((qx.min(axis=1), qy.min(axis=1)), axis=1)[step]
@@ -238,46 +288,19 @@ class ExactEstimator(RiskEstimator):
         joint = np.zeros((steps, k))
         agents_out = np.zeros((steps, n_o, k)) if per_agent else np.zeros((0, 0, 0))
         if near.size:
-            mu, a, b, c, iso, r, var, reach, step = (x[near] for x in (mu, a, b, c, iso, r, var, reach, step))
-            half_trace, spread = half_trace[near], spread[near]
-            major_std = major_std[near]
-            minor_std = np.sqrt(np.maximum(half_trace - spread, floor))
-            angle = 0.5 * np.arctan2(2.0 * b, a - c)
-            ex, ey = -np.sin(angle), np.cos(angle)
-            y = r * r / (2.0 * var)
-            kind = np.full(near.size, _KERNEL_ANISOTROPIC, dtype=np.int64)
-            degree = np.zeros(near.size, dtype=np.int64)
-            series = iso & (y <= disc_mass.SERIES_MAX_Y)
-            remaining = series.copy()
-            for bucket_degree, max_y in _BUCKET_LIMITS:
-                band = remaining & (y <= max_y)
-                degree[band] = bucket_degree
-                remaining &= ~band
-            kind[series] = _KERNEL_SERIES
-            left = iso & ~series
-            for row, (min_y, _) in enumerate(disc_mass.HERMITE_NODES):
-                band = left & (y >= min_y)
-                degree[band] = row
-                kind[band] = _KERNEL_HERMITE
-                left &= ~band
-            if bool(left.any()):
-                raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
-            max_degree = disc_mass.SERIES_DEGREES[-1]
-            coef = np.zeros((near.size, max_degree + 1))
-            if bool(series.any()):
-                # P(n+1, y) / n!: the kernel's Horner chain then needs no division.
-                table = disc_mass.series_coefficients(torch.from_numpy(y[series]), max_degree)[:, :, 0].numpy().T
-                coef[series] = table * _INV_FACTORIALS[None, :]
-            weight = np.tile(inputs.weights.detach().to(torch.float64).numpy(), steps)[near]
-            agent = np.tile(inputs.agent.numpy(), steps)[near]
+            mu, step, reach = mu[near], step[near], reach[near]
+            r, var, kind, degree, coef, weight, agent = (pairs[name][near] for name in (
+                "r", "var", "kind", "degree", "coef", "weight", "agent"))
+            ex, ey, minor_std, major_std = (pairs[name][near] for name in ("ex", "ey", "minor_std", "major_std"))
             order = np.argsort(qx, axis=1, kind="stable")
             xs = np.ascontiguousarray(np.take_along_axis(qx, order, axis=1))
+            ys = np.ascontiguousarray(np.take_along_axis(qy, order, axis=1))
             mx, my = np.ascontiguousarray(mu[:, 0]), np.ascontiguousarray(mu[:, 1])
             aniso = kind == _KERNEL_ANISOTROPIC
             capacity = int(aniso.sum()) * k
             a_m1, a_m2 = np.empty(capacity), np.empty(capacity)
             a_pair, a_col = np.empty(capacity, dtype=np.int64), np.empty(capacity, dtype=np.int64)
-            n_a = listing(xs, order, qy, step, mx, my, reach, kind, r, ex, ey, minor_std, major_std, float(sigmas),
+            n_a = listing(xs, order, ys, step, mx, my, reach, kind, r, ex, ey, minor_std, major_std, float(sigmas),
                           a_m1, a_m2, a_pair, a_col) if capacity else 0
             a_mass = np.zeros(n_a)
             if n_a:
@@ -294,7 +317,7 @@ class ExactEstimator(RiskEstimator):
                     a_mass[start:stop] = mass.to(torch.float64).numpy()
             h_node, h_weight, h_count = _tables()
             scratch = np.empty((n_o, k))
-            n_iso = accumulate(xs, order, qy, step, mx, my, reach, kind, degree, coef, var, r,
+            n_iso = accumulate(xs, order, ys, step, mx, my, reach, kind, degree, coef, var, r,
                                disc_mass.SERIES_MAX_MU, h_node, h_weight, h_count, weight, agent, a_mass, a_pair,
                                a_col, n_a, scratch, joint, agents_out)
             stats["evaluated"] = int(n_iso) + int(n_a)

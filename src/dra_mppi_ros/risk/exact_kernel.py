@@ -28,13 +28,13 @@ HERMITE = 1
 ANISOTROPIC = 2
 
 
-def _list_anisotropic(xs, order, qy, step, mx, my, reach, kind, radius, ex, ey, s1, s2, sigmas, a_m1, a_m2,
+def _list_anisotropic(xs, order, ys, step, mx, my, reach, kind, radius, ex, ey, s1, s2, sigmas, a_m1, a_m2,
                       a_pair, a_col):  # pragma: no cover - compiled
     """List the surviving entries of the anisotropic pairs: offsets ``a_m1``, ``a_m2`` of the mean from the
     disc on the minor / major axis, pair, rollout (in pair order); returns their number.
 
-    ``xs`` [T, K] rollout x sorted per step, ``order`` [T, K] the rollout of each sorted slot, ``qy``
-    [T, K] rollout y (unsorted); per pair g (sorted by step): ``step``, mean ``mx, my``, ``reach`` =
+    ``xs`` [T, K] rollout x sorted per step, ``order`` [T, K] the rollout of each sorted slot, ``ys``
+    [T, K] rollout y in the same (sorted) order; per pair g (sorted by step): ``step``, mean ``mx, my``, ``reach`` =
     r + k σ_major, ``kind``, ``radius``, minor axis ``ex, ey`` and stds ``s1, s2``.
     """
     count = 0
@@ -50,12 +50,12 @@ def _list_anisotropic(xs, order, qy, step, mx, my, reach, kind, radius, ex, ey, 
         a1, a2 = s1[g], s2[g]
         lim1, lim2 = r + sigmas * a1, r + sigmas * a2
         for j in range(np.searchsorted(row, cx - big), np.searchsorted(row, cx + big)):
-            k = order[t, j]
             ox = row[j] - cx
-            oy = qy[t, k] - cy
+            oy = ys[t, j] - cy
             d2 = ox * ox + oy * oy
             if d2 >= big2:
                 continue
+            k = order[t, j]
             m1 = -(ox * ex[g] + oy * ey[g])
             m2 = -(oy * ex[g] - ox * ey[g])
             if abs(m1) >= lim1 or abs(m2) >= lim2:
@@ -72,7 +72,7 @@ def _list_anisotropic(xs, order, qy, step, mx, my, reach, kind, radius, ex, ey, 
     return count
 
 
-def _accumulate(xs, order, qy, step, mx, my, reach, kind, degree, coef, var, radius, max_mu, h_node, h_weight,
+def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, coef, var, radius, max_mu, h_node, h_weight,
                 h_count, weight, agent, a_mass, a_pair, a_col, n_a, acc, joint,
                 per_agent):  # pragma: no cover - compiled
     """Per step: the isotropic pairs' surviving entries (series or Hermite) and the listed anisotropic
@@ -106,13 +106,12 @@ def _accumulate(xs, order, qy, step, mx, my, reach, kind, degree, coef, var, rad
             row = xs[t]
             n_buf = 0
             for j in range(np.searchsorted(row, cx - big), np.searchsorted(row, cx + big)):
-                k = order[t, j]
                 ox = row[j] - cx
-                oy = qy[t, k] - cy
+                oy = ys[t, j] - cy
                 d2 = ox * ox + oy * oy
                 if d2 < big2:
                     buf_mu[n_buf] = d2
-                    buf_col[n_buf] = k
+                    buf_col[n_buf] = order[t, j]
                     n_buf += 1
             count += n_buf
             w = weight[g]
@@ -164,17 +163,40 @@ def _accumulate(xs, order, qy, step, mx, my, reach, kind, degree, coef, var, rad
     return count
 
 
-_KERNELS: Optional[Tuple[Callable[..., int], Callable[..., int]]] = None
+def _series_table(y, degree, kind, inv_factorials, coef):  # pragma: no cover - compiled
+    """``coef[g, n]`` = P(n+1, y_g) / n! = Pr(Pois(y_g) ≥ n+1) / n! for n = 0 .. ``degree[g]`` of every series
+    pair g (the coefficients of :func:`_accumulate`'s Horner chain; the Poisson pmf by its recursion
+    p_m = p_{m−1} y / m, the same values as :func:`.disc_mass.series_coefficients` to ~1e-15)."""
+    for g in range(y.shape[0]):
+        if kind[g] != SERIES:
+            continue
+        value = y[g]
+        pmf = math.exp(-value)
+        cdf = pmf
+        tail = 1.0 - cdf
+        coef[g, 0] = (tail if tail > 0.0 else 0.0) * inv_factorials[0]
+        for m in range(1, degree[g] + 1):
+            pmf *= value / m
+            cdf += pmf
+            tail = 1.0 - cdf
+            coef[g, m] = (tail if tail > 0.0 else 0.0) * inv_factorials[m]
 
 
-def _jit(cache: bool) -> Tuple[Callable[..., int], Callable[..., int]]:
+Kernels = Tuple[Callable[..., int], Callable[..., int], Callable[..., None]]
+_KERNELS: Optional[Kernels] = None
+
+
+def _jit(cache: bool) -> Kernels:
     jit = numba.njit(cache=cache, nogil=True, fastmath=False)
-    return jit(_list_anisotropic), jit(_accumulate)
+    return jit(_list_anisotropic), jit(_accumulate), jit(_series_table)
 
 
-def _warm_up(kernels: Tuple[Callable[..., int], Callable[..., int]]) -> None:
+def _warm_up(kernels: Kernels) -> None:
     """One call of each on tiny inputs of the production types, every kind once (compiles, or loads the cache)."""
-    listing, accumulate = kernels
+    listing, accumulate, series = kernels
+    series(np.full(3, 0.5), np.array([2, 0, 0], dtype=np.int64), np.array([SERIES, HERMITE, ANISOTROPIC],
+                                                                           dtype=np.int64),
+           np.ones(3), np.zeros((3, 3)))
     xs = np.zeros((1, 1))
     order = np.zeros((1, 1), dtype=np.int64)
     g = 3
@@ -195,9 +217,9 @@ def _warm_up(kernels: Tuple[Callable[..., int], Callable[..., int]]) -> None:
                np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((0, 0, 0)))
 
 
-def compile_kernel() -> Tuple[Callable[..., int], Callable[..., int]]:
-    """``(list_anisotropic, accumulate)`` jitted, compiled (or loaded from the cache) and warmed up once per
-    process. Raises ``ImportError`` / numba errors when numba cannot compile here (the caller falls back to
+def compile_kernel() -> Kernels:
+    """``(list_anisotropic, accumulate, series_table)`` jitted, compiled (or loaded from the cache) and warmed up once
+    per process. Raises ``ImportError`` / numba errors when numba cannot compile here (the caller falls back to
     torch)."""
     global _KERNELS
     if _KERNELS is None:
