@@ -214,6 +214,19 @@ def time_planner(config: Dict, agents: int, modes: int, repeats: int, warmup: in
     split = {name: 0.0 for name in PHASES}
     counts = {"agents_used": 0.0, "entries": 0.0, "entries_evaluated": 0.0}
     has_stats = estimator is not None and hasattr(estimator, "stats")
+    sample_stats: Dict[str, int] = {}
+    if has_stats:
+        # The samples' call's counts (the plan's call may follow on the same estimator and overwrite ``stats``).
+        inner, samples = estimator.joint_probability, int(planner.config["num_samples"])
+
+        def recorded(inputs: Any) -> Any:
+            out = inner(inputs)
+            if inputs.num_rollouts == samples:
+                sample_stats.clear()
+                sample_stats.update(estimator.stats)
+            return out
+
+        estimator.joint_probability = recorded
     for i in range(warmup + repeats):
         now = i * dt
         if crowd is not None:
@@ -238,8 +251,8 @@ def time_planner(config: Dict, agents: int, modes: int, repeats: int, warmup: in
             diag = result.diagnostics
             counts["agents_used"] += float(getattr(diag, "num_agents", agents))
             if has_stats:
-                counts["entries"] += estimator.stats.get("candidates", 0)
-                counts["entries_evaluated"] += estimator.stats.get("evaluated", 0)
+                counts["entries"] += sample_stats.get("candidates", 0)
+                counts["entries_evaluated"] += sample_stats.get("evaluated", 0)
         # Hold the robot in place, moving only its heading/speed state.
         state = np.array([0.0, 0.0, 0.0, float(result.command[0]), float(result.command[1])])
     row: Dict[str, Any] = {
