@@ -44,6 +44,7 @@ catkin_install_python(
   scripts/simulator_node
   scripts/sweep
   scripts/tracker_node
+  scripts/write_configs
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

@@ -3,120 +3,155 @@
 # The cost weights are this implementation's (the paper gives none): a risk violation (risk_hard per
 # step) outweighs any tracking/speed/rotation cost a rollout can collect; risk_soft keeps CP low even
 # below sigma; tracking is soft enough to leave the centreline by ~2 m to pass a pedestrian.
-planner: dra_mppi          # dra_mppi | vanilla_mppi (the paper's baseline: mean predictions, distance cost) | sh_mpc | frenet
-estimator: null            # one of dra_mppi_ros.risk.METHODS; null: the risk package's DEFAULT_METHOD
-plan_estimator: exact      # CP of the applied plan (diagnostics, best-sample fallback); null: same as estimator
-device: auto               # auto (cuda when present) | cpu | cuda | cuda:N
-dtype: float32
-threads: 1                 # torch.set_num_threads at construction (small tensors: 1 is as fast); null: leave it
-seed: 0                    # Halton set and Monte Carlo points
-num_samples: 400           # K, including the braking sample and the warm start
-horizon: 20                # T
-dt: 0.2                    # s
-n_mc: 20000                # Monte Carlo points per step (monte_carlo estimator)
-risk_threshold: 0.05       # sigma
-top_samples: 30            # best rollouts returned for visualisation
+#
+# Generated from dra_mppi_ros.planning.config.PLANNER_SCHEMA by scripts/write_configs; do not edit it here: edit the
+# schema (defaults, docs), then rerun scripts/write_configs (--check names the files that differ).
 
-robot:
-  radius: 0.3              # m, added to each pedestrian's radius
-  v_min: 0.0               # m/s (no reversing)
-  v_max: 2.5               # m/s
-  omega_max: 2.0           # rad/s
-  a_min: -3.0              # m/s^2, braking
-  a_max: 3.0               # m/s^2
-  alpha_max: 4.0           # rad/s^2
+# planner (a name of dra_mppi_ros.planning.registry.PLANNERS): dra_mppi, vanilla_mppi (the paper's baseline: mean
+# predictions, distance cost), sh_mpc, frenet
+planner: dra_mppi
+# risk estimator (one of dra_mppi_ros.risk.METHODS; null: the risk package's DEFAULT_METHOD)
+estimator: null
+# risk estimator for the applied plan's CP (diagnostics, fallback); null: the same as estimator
+plan_estimator: exact
+device: auto                    # torch device: auto (cuda when present), cpu, cuda, cuda:N
+dtype: float32                  # torch dtype; one of: float32, float64
+# torch.set_num_threads at construction (null: leave as is); the step's tensors are small, so 1 is as fast and avoids
+# oversubscription; range >= 1
+threads: 1
+seed: 0                         # seed of the Halton set and of the Monte Carlo estimator; range >= 0
+num_samples: 400                # K rollouts per step, brake and warm-start samples included (paper: 400); range >= 3
+horizon: 20                     # T steps (paper: 20); range >= 2
+dt: 0.2                         # step length [s] (paper: 0.2); range >= 0.001
+n_mc: 20000                     # Monte Carlo points per step for monte_carlo (paper: 20000); range >= 1
+risk_threshold: 0.05            # CP threshold sigma (paper: 0.05); range [0, 1]
+top_samples: 30                 # best rollouts returned for visualisation (paper: 30); range >= 0
 
-sampling:
-  noise_std: [0.6, 1.0]    # [a m/s^2, alpha rad/s^2]
-  knot_every: 2            # spline knot every 2 steps (mppi_torch halton-spline)
-  spline_degree: 3
-  shift_each_step: true    # seeded Cranley-Patterson shift of the Halton set every step (false: reuse, paper)
-  brake_sample: true       # one sample braking to zero velocity (paper)
-  warm_start_sample: true  # the shifted previous plan itself, without noise
+robot:                          # Robot footprint and second-order unicycle bounds.
+  radius: 0.3                   # robot collision radius [m] (added to each agent's radius); range >= 0
+  v_min: 0.0                    # lowest forward speed [m/s] (negative allows reversing); range <= 0
+  v_max: 2.5                    # highest forward speed [m/s]; range >= 0
+  omega_max: 2.0                # highest yaw rate magnitude [rad/s]; range >= 0
+  a_min: -3.0                   # strongest braking acceleration [m/s^2] (negative); range <= 0
+  a_max: 3.0                    # strongest forward acceleration [m/s^2]; range >= 0
+  alpha_max: 4.0                # highest yaw acceleration magnitude [rad/s^2]; range >= 0
 
-mppi:
-  beta_init: 5.0
-  beta_min: 0.001
-  beta_max: 100000.0
-  eta_min: 5.0             # paper
-  eta_max: 10.0            # paper
-  beta_decrease: 0.9       # beta *= 0.9 while eta > eta_max
-  beta_increase: 1.2       # beta *= 1.2 while eta < eta_min
-  beta_updates_per_step: 5 # 1: the paper's single update per iteration
-  fallback_to_best: true   # averaged plan over sigma but the best sample is not: apply the best sample
+sampling:                       # Halton-spline control noise.
+  noise_std: [0.6, 1.0]         # std of the control noise [a m/s^2, alpha rad/s^2]; each item >= 0
+  knot_every: 2                 # one spline knot every this many steps (paper/mppi_torch: 2); range >= 1
+  spline_degree: 3              # degree of the interpolating spline through the knots; range [1, 5]
+  # re-randomise the Halton set each step by a seeded Cranley-Patterson shift (false: reuse, as the paper)
+  shift_each_step: true
+  brake_sample: true            # include the sample that brakes to zero velocity (paper: yes)
+  warm_start_sample: true       # include the shifted previous plan itself, without noise
 
+mppi:                           # Importance weights and the online temperature update.
+  beta_init: 5.0                # initial temperature beta [cost units]; range >= 1e-09
+  beta_min: 0.001               # lower bound of beta; range >= 1e-12
+  beta_max: 100000.0            # upper bound of beta; range >= 1e-09
+  eta_min: 5.0                  # beta grows (x beta_increase) while eta < eta_min (paper: 5); range >= 1
+  eta_max: 10.0                 # beta shrinks (x beta_decrease) while eta > eta_max (paper: 10); range >= 1
+  beta_decrease: 0.9            # factor applied to beta when eta > eta_max; range [0.01, 1]
+  beta_increase: 1.2            # factor applied to beta when eta < eta_min; range >= 1
+  # beta updates per control step on the current costs (1: once per step, as the paper); range >= 1
+  beta_updates_per_step: 5
+  # when the averaged plan violates the safety criterion (CP > sigma; vanilla: overlap) and the lowest-cost sample does
+  # not, apply that sample instead (false: always the average, as the paper)
+  fallback_to_best: true
+
+# Cost weights (paper eq. cost): tracking, speed, rotation, risk, walls; vanilla collision terms.
 cost:
-  v_ref: 2.0               # m/s (paper)
-  progress: 4.0            # per metre of progress along the path over the horizon (negative cost)
-  lateral: 1.0             # per m^2 of lateral deviation, per step
-  speed: 2.0               # per m/s of |v - v_ref|, per step
-  overspeed: 1.0           # per (m/s)^2 above robot.v_max, per step (samples only; 0: hard clamp in the samples)
-  overspeed_form: quadratic # quadratic: no slope at v_max, so v_ref = v_max cruises at v_ref (linear: paper config)
-  rotation: 0.5            # per rad/s of |omega|, per step
-  risk_soft: 200.0         # omega_soft, times CP, per step
-  risk_hard: 1000.0        # omega_hard, per step with CP > sigma
-  risk_strict_steps: 5     # sigma a constraint over the first 5 steps (1 s) only (null: all T, the paper); a risk
-                           # budget over the horizon: circle crossing 15, seeds 1000-1019: 20/20 vs 15/20 (sweep.md)
-  risk_tail_hard: 0.0      # per step with CP > sigma beyond risk_strict_steps
-  risk_discount: 0.85      # soft/tail risk of step t weighted by gamma^(t-1) (1: the paper)
-  risk_speed: 200.0        # per (CP x m/s) per strict step: slow where a collision is likely (0: the paper);
-                           # head-on 12, seeds 1000-1019: 20/20 vs 19/20 (docs/results/sweep.md)
-  wall_hard: 1000.0        # per step inside the wall margin
-  wall_soft: 500.0         # per metre inside the wall margin, per step
-  goal_decel: 1.0          # v_ref capped at sqrt(2 * goal_decel * remaining) near the goal, m/s^2
-  collision: 1000.0        # vanilla_mppi: per step overlapping a mean predicted pedestrian
-  proximity: 200.0         # vanilla_mppi: per m^2 of (margin - clearance) inside the margin, per step
-  proximity_margin: 0.0    # vanilla_mppi: m. 0 = the paper's baseline: it plans around the mean predictions,
-                           # cost only where the robot overlaps one. A margin is a hand-tuned risk proxy
-                           # (0.5 m: 8/8 successes at 12 pedestrians in a pilot; 0: 6/8).
+  v_ref: 2.0                    # reference speed [m/s] (paper: 2); range >= 0
+  progress: 4.0                 # weight of the negative progress along the path at the last step [1/m]; range >= 0
+  lateral: 1.0                  # weight of the squared lateral deviation from the path, per step [1/m^2]; range >= 0
+  speed: 2.0                    # weight of |v - v_ref| per step [s/m]; range >= 0
+  # weight of the excess above robot.v_max per step (see overspeed_form); > 0 makes v_max soft in the samples (the plan
+  # itself is always clamped), 0 clamps the samples; range >= 0
+  overspeed: 1.0
+  # overspeed penalty of the excess e = (v - v_max)_+: quadratic (overspeed * e^2: no slope at v_max, so v_ref = v_max
+  # cruises at v_ref) or linear (overspeed * e: the paper configuration's; pulls the cruise below v_max);
+  # one of: linear, quadratic
+  overspeed_form: quadratic
+  rotation: 0.5                 # weight of |omega| per step [s/rad]; range >= 0
+  risk_soft: 200.0              # weight of the collision probability per step (omega_soft); range >= 0
+  risk_hard: 1000.0             # cost per step with CP above the threshold (omega_hard); range >= 0
+  # the CP threshold is a constraint (risk_hard, violation flag) over the first this many steps only (5: 1 s); later
+  # steps pay risk_tail_hard (null: every step, the paper). A risk budget over the horizon: circle crossing 15, seeds
+  # 1000-1019: 20/20 vs 15/20 (docs/results/sweep.md); range >= 0
+  risk_strict_steps: 5
+  risk_tail_hard: 0.0           # cost per step with CP above the threshold beyond risk_strict_steps; range >= 0
+  # soft and tail risk of step t weighted by risk_discount^(t-1) (1: the paper); range [0, 1]
+  risk_discount: 0.85
+  # weight of sum_t CP_t |v_t| over the strict steps [s/m]: slow where a collision is likely (0: the paper); head-on 12,
+  # seeds 1000-1019: 20/20 vs 19/20 (docs/results/sweep.md); range >= 0
+  risk_speed: 200.0
+  wall_hard: 1000.0             # cost per step closer to a wall than the margin; range >= 0
+  wall_soft: 500.0              # cost per metre of wall-margin violation per step; range >= 0
+  goal_decel: 1.0               # v_ref is capped at sqrt(2 * goal_decel * remaining path) [m/s^2]; range >= 0
+  collision: 1000.0             # vanilla_mppi: cost per step overlapping a mean predicted agent; range >= 0
+  proximity: 200.0              # vanilla_mppi: weight of (margin - clearance)^2 inside the margin [1/m^2]; range >= 0
+  # vanilla_mppi: clearance below which proximity is penalised [m]; 0: the paper's baseline (it plans around the mean
+  # predictions, collision cost only where the robot overlaps one). A margin is a hand-tuned risk proxy (0.5 m: 8/8
+  # successes at 12 pedestrians in a pilot; 0: 6/8); range >= 0
+  proximity_margin: 0.0
 
-boundary:                  # static walls (the simulator sets the corridor from the scenario)
-  y_min: null
-  y_max: null
-  segments: []             # [[x0, y0, x1, y1], ...]
-  margin: null             # m; null: the robot radius
+boundary:                       # Static walls (the simulator sets the corridor from the scenario).
+  y_min: null                   # lower corridor wall [m] (null: none)
+  y_max: null                   # upper corridor wall [m] (null: none)
+  segments: []                  # extra wall segments, each [x0, y0, x1, y1] [m]
+  margin: null                  # clearance kept from walls [m] (null: the robot radius); range >= 0
 
-reference:
-  path: []                 # [[x, y], ...]; empty: set at run time (set_reference_path)
-  goal: null               # [x, y]; null: the last path point
-  goal_tolerance: 0.5      # m of path left
+reference:                      # Reference path and goal.
+  path: []                      # reference polyline [[x, y], ...] [m] (empty: set at run time, set_reference_path)
+  goal: null                    # goal [x, y] [m] (null: the path's last point)
+  goal_tolerance: 0.5           # goal reached within this remaining path length [m]; range >= 0
 
-agents:
-  max_prediction_age: 1.0  # s; brake when the prediction is older; null: never
-  relevance_margin: 3.0    # m beyond the robot's reach (v_max * T * dt) where agents are ignored
-  covariance_floor: 1.0e-6 # m^2 added to covariance diagonals
-  vanilla_prediction: mean # vanilla_mppi: mean (mixture mean) | modes (every mode with weight > 0)
+agents:                         # How predictions enter the planner.
+  max_prediction_age: 1.0       # brake when the prediction is older than this [s] (null: never); range >= 0
+  # ignore agents farther than the robot's reach (v_max * T * dt) plus this (+4 std) over the horizon [m]; range >= 0
+  relevance_margin: 3.0
+  covariance_floor: 1.0e-06     # added to covariance diagonals for conditioning [m^2]; range >= 0
+  # vanilla_mppi: agent positions used (mean: mixture mean; modes: every mode with weight > 0); one of: mean, modes
+  vanilla_prediction: mean
 
-sh_mpc:                    # planner: sh_mpc (scenario-based MPC, CasADi + IPOPT; planning/sh_mpc.py)
-  scenarios: 500           # joint scenarios S per step, sampled from the mixtures
-  confidence: 0.001        # beta of the sample-and-discard bound P[violation > sigma] <= beta
-  support: 2               # support dimension of one step's scenario program
-  max_constraints: 8       # half-spaces per step (the closest agent modes; IPOPT time grows with them)
-  interaction_range: 4.0   # m; farther agent modes give no constraint
-  side_angle: 45.0         # deg; normals kept this far from the path direction (side chosen per agent)
-  lateral: 1.0             # per m^2 of lateral deviation, per step
-  speed: 2.0               # per (m/s)^2 of the speed along the path - v_ref, per step
-  heading: 1.0             # per unit of 1 - cos(psi - path direction), per step
-  rotation: 0.1            # per (rad/s)^2, per step
-  acceleration: 0.05       # per (m/s^2)^2, per step
-  yaw_acceleration: 0.02   # per (rad/s^2)^2, per step
-  slack: 1000.0            # per m of slack (L1 + L2) relaxing infeasible constraints
-  slack_tolerance: 0.001   # m; more is reported as a relaxed plan
-  max_iter: 40             # IPOPT iterations per step
-  max_time: 0.15           # s, IPOPT wall-clock limit per step
-  tolerance: 0.0001        # IPOPT tol
-  accept_inexact: true     # an iterate stopped by max_iter/max_time is used when feasible (false: brake)
-  feasibility_tolerance: 0.001  # largest constraint violation of an accepted inexact iterate
+sh_mpc:                         # planner: sh_mpc (scenario-based MPC, CasADi + IPOPT; planning/sh_mpc.py).
+  scenarios: 500                # joint scenarios S sampled per step from the mixtures (all agents at once); range >= 10
+  # beta: the bound P[violation probability > sigma] <= beta fixes how many support scenarios may be removed
+  # (sample-and-discard); range [1e-12, 0.5]
+  confidence: 0.001
+  support: 2                    # support dimension of one step's scenario program (2: a position); range >= 1
+  # half-spaces per step (closest agent modes; the rest are dropped; IPOPT time grows with them); range >= 1
+  max_constraints: 8
+  # agent modes farther than this from the previous plan [m] give no constraint; range >= 0
+  interaction_range: 4.0
+  # half-space normals are kept at least this far [deg] from the path direction, towards the side chosen for passing
+  # each agent; range [0, 89]
+  side_angle: 45.0
+  lateral: 1.0                  # weight of the squared lateral deviation per step [1/m^2]; range >= 0
+  speed: 2.0                    # weight of (v cos(psi - path direction) - v_ref)^2 per step [s^2/m^2]; range >= 0
+  heading: 1.0                  # weight of 1 - cos(psi - path direction) per step; range >= 0
+  rotation: 0.1                 # weight of omega^2 per step [s^2/rad^2]; range >= 0
+  acceleration: 0.05            # weight of a^2 per step; range >= 0
+  yaw_acceleration: 0.02        # weight of alpha^2 per step; range >= 0
+  slack: 1000.0                 # weight of the slack (L1 and L2) relaxing infeasible constraints [1/m]; range >= 0
+  slack_tolerance: 0.001        # slack above this [m] is reported as a relaxed plan; range >= 0
+  max_iter: 40                  # IPOPT iterations per step; range >= 0
+  max_time: 0.15                # IPOPT wall-clock limit per step [s]; range >= 0.001
+  tolerance: 0.0001             # IPOPT tol; range >= 1e-12
+  # use an iterate stopped by max_iter / max_time when it is feasible (false: brake, as on any failure)
+  accept_inexact: true
+  feasibility_tolerance: 0.001  # largest constraint violation of an accepted inexact iterate; range >= 0
 
-frenet:                    # planner: frenet (risk-aware Frenet lattice; planning/frenet.py); risk: cost.risk_soft/hard
-  lateral_range: 2.4       # m; terminal lateral offsets in [-range, range]
-  lateral_samples: 9
-  speed_samples: 5         # terminal speeds in [0, v_ref]
-  durations: [1.5, 2.5, 4.0]  # s, manoeuvre durations
-  jerk_lateral: 0.05       # per integrated (m/s^3)^2
-  jerk_longitudinal: 0.05  # per integrated (m/s^3)^2
-  deviation: 0.5           # per integrated m^2 of lateral offset
-  speed: 2.0               # per integrated (m/s)^2 of s' - v_ref
-  curvature_max: 4.0       # 1/m, where moving
-  refine_iterations: 2     # FISS-like re-sampling around the best candidates (0: the plain lattice)
-  refine_top: 4            # candidates re-sampled around per refinement
+# planner: frenet (risk-aware Frenet lattice; planning/frenet.py); risk weights: cost.risk_soft / risk_hard.
+frenet:
+  lateral_range: 2.4            # terminal lateral offsets d_T span [-range, range] [m]; range >= 0
+  lateral_samples: 9            # terminal lateral offsets sampled; range >= 1
+  speed_samples: 5              # terminal speeds sampled in [0, v_ref]; range >= 1
+  durations: [1.5, 2.5, 4.0]    # manoeuvre durations T_j [s]; each item >= 0.05
+  jerk_lateral: 0.05            # weight of the integrated squared lateral jerk; range >= 0
+  jerk_longitudinal: 0.05       # weight of the integrated squared longitudinal jerk; range >= 0
+  deviation: 0.5                # weight of the integrated squared lateral offset [1/(m^2 s)]; range >= 0
+  speed: 2.0                    # weight of the integrated (s' - v_ref)^2 [s/m^2]; range >= 0
+  curvature_max: 4.0            # largest path curvature of a candidate where moving [1/m]; range >= 0
+  refine_iterations: 2          # FISS-like refinements: re-sample around the best candidates; range >= 0
+  refine_top: 4                 # candidates re-sampled around per refinement; range >= 1

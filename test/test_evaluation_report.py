@@ -12,16 +12,15 @@ import os
 import numpy as np
 import pytest
 
-from dra_mppi_ros.configuration import ConfigError, load_validated
+from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.evaluation import RunScore, summarize
 from dra_mppi_ros.evaluation.aggregate import Statistic, pooled_runtime
-from dra_mppi_ros.evaluation.config import SCORING_SCHEMA, default_config_path
+from dra_mppi_ros.evaluation.config import SCORING_SCHEMA
 from dra_mppi_ros.evaluation.metrics import FIELDS
 from dra_mppi_ros.evaluation.plots import box_plots
 from dra_mppi_ros.evaluation.synthetic import SyntheticRun, linear_pedestrians, straight_robot, write_run_bag
 from dra_mppi_ros.evaluation.tables import markdown_report, runs_csv, summary_csv
 from dra_mppi_ros.experiments.campaign import (
-    EXPERIMENTS_SCHEMA,
     bag_is_complete,
     plan_tasks,
     runner_agreement,
@@ -109,11 +108,8 @@ def test_box_plots_written(tmp_path):
             assert stream.read(8) == b"\x89PNG\r\n\x1a\n"
 
 
-def test_config_files_match_their_schemas():
-    scoring = load_validated(default_config_path(), SCORING_SCHEMA)
-    assert scoring == SCORING_SCHEMA.defaults()
-    experiments = load_validated(os.path.join(REPO, "config", "experiments.yaml"), EXPERIMENTS_SCHEMA)
-    assert experiments == EXPERIMENTS_SCHEMA.defaults()
+def test_scoring_schema_rejects_an_unknown_key():
+    # config/scoring.yaml and config/experiments.yaml are their schemas' renderings (test_config_render)
     with pytest.raises(ConfigError, match="personal_spaec"):
         SCORING_SCHEMA.validate({"personal_spaec": 1.0})
 

@@ -23,7 +23,7 @@ from planner_scenes import (
     head_on_pedestrian_is_avoided,
 )
 
-from dra_mppi_ros.configuration import ConfigError, load_yaml
+from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.planning import (
     PLANNER_SCHEMA,
     STATUS_BRAKING,
@@ -47,20 +47,9 @@ def one_thread():
 
 
 # ---------------------------------------------------------------------------------------------- config
-def test_yaml_matches_schema_and_defaults():
-    data = load_yaml(PLANNER_YAML)
-
-    def keys(mapping, prefix=""):
-        out = set()
-        for key, value in mapping.items():
-            out.add(prefix + key)
-            if isinstance(value, dict):
-                out |= keys(value, prefix + key + ".")
-        return out
-
-    assert keys(data) == keys(PLANNER_SCHEMA.defaults())
-    assert PLANNER_SCHEMA.validate(data) == PLANNER_SCHEMA.defaults()
-    cfg = PLANNER_SCHEMA.validate(data)
+def test_defaults_are_the_papers():
+    # config/planner.yaml is the rendering of PLANNER_SCHEMA (test_config_render)
+    cfg = PLANNER_SCHEMA.defaults()
     paper = (cfg["num_samples"], cfg["horizon"], cfg["dt"], cfg["n_mc"], cfg["risk_threshold"], cfg["cost"]["v_ref"])
     assert paper == (400, 20, 0.2, 20000, 0.05, 2.0)
 

@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from dra_mppi_ros.configuration import ConfigError, load_yaml
+from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.prediction import (
     PREDICTOR_SCHEMA,
     PREDICTORS,
@@ -224,10 +224,7 @@ def test_registry_and_configuration():
         make_predictor({"name": "markov_chain", "markov_chain": {"switch_interval": 0}})
     with pytest.raises(ConfigError, match="name"):
         MarkovChainPredictor({"name": "constant_velocity"})
-    path = os.path.join(ROOT, "config", "predictor.yaml")
-    data = load_yaml(path)
-    assert set(data) == set(PREDICTOR_SCHEMA.fields)
-    assert set(data["markov_chain"]) == set(PREDICTOR_SCHEMA.fields["markov_chain"].fields)
+    path = os.path.join(ROOT, "config", "predictor.yaml")  # the schema's rendering (test_config_render)
     predictor = predictor_from_yaml(path)
     assert predictor.config == PREDICTOR_SCHEMA.defaults()
     horizon_10 = make_predictor({"horizon": 10, "dt": 0.1}).predict(snapshot_of(AgentState(0, [0, 0], [1, 0])))

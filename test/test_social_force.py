@@ -11,7 +11,6 @@ from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.simulation.corridor import Corridor
 from dra_mppi_ros.simulation.crowd import Crowd
 from dra_mppi_ros.simulation.social_force import (
-    SIMULATOR_SCHEMA,
     SocialForceParameters,
     desired_forces,
     social_forces,
@@ -86,12 +85,6 @@ def test_parameters_reject_unknown_keys_and_bad_values():
     with pytest.raises(ConfigError, match="relaxation_time"):
         SocialForceParameters.from_config({"relaxation_time": 0.0})
     assert SocialForceParameters.from_config({}) == SocialForceParameters()
-
-
-def test_simulator_yaml_is_the_schema_defaults():
-    from dra_mppi_ros.configuration import config_path, load_validated
-
-    assert load_validated(config_path("simulator.yaml"), SIMULATOR_SCHEMA) == SIMULATOR_SCHEMA.defaults()
 
 
 # ---- behaviours -----------------------------------------------------------------------------------------

@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from dra_mppi_ros.configuration import ConfigError, load_yaml
+from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.tracking import TRACKER_SCHEMA, MultiTargetTracker, chi2_gate
 from dra_mppi_ros.tracking.association import assign, squared_mahalanobis
 
@@ -259,9 +259,8 @@ def test_gate_rejects_far_detection_as_a_new_track():
     assert snapshot.agents[0].position[1] == pytest.approx(0.0, abs=0.02)
 
 
-def test_config_file_matches_schema_and_unknown_keys_are_rejected():
-    path = os.path.join(ROOT, "config", "tracker.yaml")
-    assert set(load_yaml(path)) == set(TRACKER_SCHEMA.fields)
+def test_config_file_loads_and_unknown_keys_are_rejected():
+    path = os.path.join(ROOT, "config", "tracker.yaml")  # the schema's rendering (test_config_render)
     assert MultiTargetTracker.from_yaml(path).config == TRACKER_SCHEMA.defaults()
     with pytest.raises(ConfigError, match="gate_probabilty"):
         MultiTargetTracker({"gate_probabilty": 0.99})

@@ -26,14 +26,19 @@ def deep_merge(base: Mapping[str, Any], overrides: Optional[Mapping[str, Any]]) 
     return out
 
 
+def source_config_dir() -> str:
+    """``config/`` of the source tree this module is in (a checkout, or a catkin workspace linking it)."""
+    here = os.path.dirname(os.path.realpath(__file__))
+    return os.path.normpath(os.path.join(here, "..", "..", "..", "config"))
+
+
 def config_directories() -> List[str]:
     """Candidate ``config/`` folders, most specific first: ``DRA_MPPI_ROS_CONFIG_DIR``, the source tree,
     ``share/dra_mppi_ros/config`` of every ``CMAKE_PREFIX_PATH`` entry."""
     candidates = []
     if os.environ.get("DRA_MPPI_ROS_CONFIG_DIR"):
         candidates.append(os.environ["DRA_MPPI_ROS_CONFIG_DIR"])
-    here = os.path.dirname(os.path.realpath(__file__))
-    candidates.append(os.path.normpath(os.path.join(here, "..", "..", "..", "config")))
+    candidates.append(source_config_dir())
     for prefix in os.environ.get("CMAKE_PREFIX_PATH", "").split(os.pathsep):
         if prefix:
             candidates.append(os.path.join(prefix, "share", PACKAGE, "config"))

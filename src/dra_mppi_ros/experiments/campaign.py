@@ -65,22 +65,26 @@ from dra_mppi_ros.task import Scenario
 EXPERIMENTS_SCHEMA = Schema(
     {
         "runs": Field("int", 100, "runs per scenario x planner (paper: 100)", minimum=1),
-        "seed": Field("int", 20000, "base seed, run i uses seed + i (20000: seeds no tuning used); null: each "
-                      "scenario's seed", minimum=0,
-                      nullable=True),
+        "seed": Field("int", 20000, "base seed, run i uses seed + i; null: each scenario's seed. 20000: seeds no "
+                      "tuning or validation run of this project used (the first wave tuned on 0-99, the sweeps on "
+                      "1000+, their validation used 5000+; docs/results/sweep.md)", minimum=0, nullable=True),
         "jobs": Field("int", 2, "parallel run processes (0: one per CPU)", minimum=0),
-        "planners": Field("list", ["dra_mppi", "vanilla_mppi", "sh_mpc", "frenet"], "registered planners", item="str"),
+        "planners": Field("list", ["dra_mppi", "vanilla_mppi", "sh_mpc", "frenet"],
+                          "registered planners (default: the paper's four, Tables I and II)", item="str"),
         "scenarios": Field("list", [
             "scenarios/corridor_4_unimodal.yaml", "scenarios/corridor_8_unimodal.yaml",
             "scenarios/corridor_12_unimodal.yaml", "scenarios/corridor_8_multimodal.yaml",
-        ], "scenario YAML files (relative to the working directory or config/)", item="str"),
+        ], "scenario YAML files (relative to the working directory or config/); Table I: 4, 8, 12 pedestrians "
+           "uni-modal; Table II: 8 pedestrians multi-modal", item="str"),
         "planner_config": Field("str", None, "planner YAML; null: config/planner.yaml", nullable=True),
-        "out": Field("str", "results/bags", "bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag"),
-        "results": Field("str", "RESULTS.md", "the report"),
-        "plots": Field("str", "docs/results", "box plots and CSV tables referenced from the report"),
-        "seconds_per_run": Field("float", 9.0, "one run's wall time in one process, for the first estimate",
-                                 minimum=0.0),
-        "clear_margin": Field("float", 10.0, "'clearly higher' success rate in the checks (points)", minimum=0.0),
+        "out": Field("str", "results/bags",
+                     "bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)"),
+        "results": Field("str", "RESULTS.md", "the report (tables, figures, commit, machine, date)"),
+        "plots": Field("str", "docs/results", "box plots and CSV tables referenced from the report (committed)"),
+        "seconds_per_run": Field("float", 9.0, "one run's wall time in one process, for the first estimate "
+                                 "(measured here: 9.2 s mean over the 16 configurations, 4 planners)", minimum=0.0),
+        "clear_margin": Field("float", 10.0, "'clearly higher' success rate in the report's checks: at least this many "
+                              "points", minimum=0.0),
     }
 )
 

@@ -1,4 +1,4 @@
-"""Planner configuration: :data:`PLANNER_SCHEMA` (kept in sync with ``config/planner.yaml``).
+"""Planner configuration: :data:`PLANNER_SCHEMA` (``config/planner.yaml``: its rendering, scripts/write_configs).
 
 Values from the paper: K = 400 samples, T = 20 steps of dt = 0.2 s, N_mc = 20000, sigma = 0.05,
 v_ref = 2 m/s, eta in [5, 10]. The cost weights are this implementation's (the paper gives none);
@@ -31,10 +31,11 @@ SAMPLING_SCHEMA = Schema(
         "knot_every": Field("int", 2, "one spline knot every this many steps (paper/mppi_torch: 2)", minimum=1),
         "spline_degree": Field("int", 3, "degree of the interpolating spline through the knots", minimum=1, maximum=5),
         "shift_each_step": Field(
-            "bool", True, "re-randomise the Halton set each step by a seeded random shift (false: reuse, as the paper)"
+            "bool", True, "re-randomise the Halton set each step by a seeded Cranley-Patterson shift (false: reuse, "
+            "as the paper)"
         ),
         "brake_sample": Field("bool", True, "include the sample that brakes to zero velocity (paper: yes)"),
-        "warm_start_sample": Field("bool", True, "include the previous plan itself, without noise"),
+        "warm_start_sample": Field("bool", True, "include the shifted previous plan itself, without noise"),
     },
     doc="Halton-spline control noise.",
 )
@@ -78,14 +79,16 @@ COST_SCHEMA = Schema(
         "risk_soft": Field("float", 200.0, "weight of the collision probability per step (omega_soft)", minimum=0.0),
         "risk_hard": Field("float", 1000.0, "cost per step with CP above the threshold (omega_hard)", minimum=0.0),
         "risk_strict_steps": Field("int", 5, "the CP threshold is a constraint (risk_hard, violation flag) over the "
-                                   "first this many steps only; later steps pay risk_tail_hard (null: every step, "
-                                   "the paper)", nullable=True, minimum=0),
+                                   "first this many steps only (5: 1 s); later steps pay risk_tail_hard (null: every "
+                                   "step, the paper). A risk budget over the horizon: circle crossing 15, seeds "
+                                   "1000-1019: 20/20 vs 15/20 (docs/results/sweep.md)", nullable=True, minimum=0),
         "risk_tail_hard": Field("float", 0.0, "cost per step with CP above the threshold beyond risk_strict_steps",
                                 minimum=0.0),
         "risk_discount": Field("float", 0.85, "soft and tail risk of step t weighted by risk_discount^(t-1) (1: the "
                                "paper)", minimum=0.0, maximum=1.0),
         "risk_speed": Field("float", 200.0, "weight of sum_t CP_t |v_t| over the strict steps [s/m]: slow where a "
-                            "collision is likely (0: the paper)", minimum=0.0),
+                            "collision is likely (0: the paper); head-on 12, seeds 1000-1019: 20/20 vs 19/20 "
+                            "(docs/results/sweep.md)", minimum=0.0),
         "wall_hard": Field("float", 1000.0, "cost per step closer to a wall than the margin", minimum=0.0),
         "wall_soft": Field("float", 500.0, "cost per metre of wall-margin violation per step", minimum=0.0),
         "goal_decel": Field("float", 1.0, "v_ref is capped at sqrt(2 * goal_decel * remaining path) [m/s^2]",
@@ -95,8 +98,9 @@ COST_SCHEMA = Schema(
         "proximity": Field("float", 200.0, "vanilla_mppi: weight of (margin - clearance)^2 inside the margin [1/m^2]",
                            minimum=0.0),
         "proximity_margin": Field("float", 0.0, "vanilla_mppi: clearance below which proximity is penalised [m]; "
-                                  "0: the paper's baseline (collision cost with the mean predictions only)",
-                                  minimum=0.0),
+                                  "0: the paper's baseline (it plans around the mean predictions, collision cost "
+                                  "only where the robot overlaps one). A margin is a hand-tuned risk proxy (0.5 m: "
+                                  "8/8 successes at 12 pedestrians in a pilot; 0: 6/8)", minimum=0.0),
     },
     doc="Cost weights (paper eq. cost): tracking, speed, rotation, risk, walls; vanilla collision terms.",
 )
@@ -109,12 +113,13 @@ BOUNDARY_SCHEMA = Schema(
         "margin": Field("float", None, "clearance kept from walls [m] (null: the robot radius)", nullable=True,
                         minimum=0.0),
     },
-    doc="Static walls.",
+    doc="Static walls (the simulator sets the corridor from the scenario).",
 )
 
 REFERENCE_SCHEMA = Schema(
     {
-        "path": Field("list", [], "reference polyline [[x, y], ...] [m] (empty: set at run time)", item="any"),
+        "path": Field("list", [], "reference polyline [[x, y], ...] [m] (empty: set at run time, "
+                      "set_reference_path)", item="any"),
         "goal": Field("list", None, "goal [x, y] [m] (null: the path's last point)", item="float", length=2,
                       nullable=True),
         "goal_tolerance": Field("float", 0.5, "goal reached within this remaining path length [m]", minimum=0.0),
@@ -128,7 +133,8 @@ AGENTS_SCHEMA = Schema(
             "float", 1.0, "brake when the prediction is older than this [s] (null: never)", nullable=True, minimum=0.0
         ),
         "relevance_margin": Field(
-            "float", 3.0, "ignore agents farther than the robot's reach plus this (+4 std) over the horizon [m]",
+            "float", 3.0, "ignore agents farther than the robot's reach (v_max * T * dt) plus this (+4 std) over the "
+            "horizon [m]",
             minimum=0.0,
         ),
         "covariance_floor": Field("float", 1e-6, "added to covariance diagonals for conditioning [m^2]", minimum=0.0),
@@ -147,7 +153,8 @@ SH_MPC_SCHEMA = Schema(
         "confidence": Field("float", 1e-3, "beta: the bound P[violation probability > sigma] <= beta fixes how many "
                             "support scenarios may be removed (sample-and-discard)", minimum=1e-12, maximum=0.5),
         "support": Field("int", 2, "support dimension of one step's scenario program (2: a position)", minimum=1),
-        "max_constraints": Field("int", 8, "half-spaces per step (closest agent modes; the rest are dropped)",
+        "max_constraints": Field("int", 8, "half-spaces per step (closest agent modes; the rest are dropped; IPOPT "
+                                 "time grows with them)",
                                  minimum=1),
         "interaction_range": Field("float", 4.0, "agent modes farther than this from the previous plan [m] give no "
                                    "constraint", minimum=0.0),
@@ -171,7 +178,7 @@ SH_MPC_SCHEMA = Schema(
         "feasibility_tolerance": Field("float", 1e-3, "largest constraint violation of an accepted inexact iterate",
                                        minimum=0.0),
     },
-    doc="SH-MPC (scenario-based MPC, CasADi + IPOPT; planning/sh_mpc.py).",
+    doc="planner: sh_mpc (scenario-based MPC, CasADi + IPOPT; planning/sh_mpc.py).",
 )
 
 FRENET_SCHEMA = Schema(
@@ -191,13 +198,15 @@ FRENET_SCHEMA = Schema(
                                    minimum=0),
         "refine_top": Field("int", 4, "candidates re-sampled around per refinement", minimum=1),
     },
-    doc="Risk-aware Frenet lattice planner (planning/frenet.py); risk weights: cost.risk_soft / risk_hard.",
+    doc="planner: frenet (risk-aware Frenet lattice; planning/frenet.py); risk weights: cost.risk_soft / risk_hard.",
 )
 
 PLANNER_SCHEMA = Schema(
     {
-        "planner": Field("str", "dra_mppi", "planner (a name of dra_mppi_ros.planning.registry.PLANNERS)"),
-        "estimator": Field("str", None, "risk estimator (dra_mppi.risk.METHODS; null: the risk package default)",
+        "planner": Field("str", "dra_mppi", "planner (a name of dra_mppi_ros.planning.registry.PLANNERS): dra_mppi, "
+                         "vanilla_mppi (the paper's baseline: mean predictions, distance cost), sh_mpc, frenet"),
+        "estimator": Field("str", None, "risk estimator (one of dra_mppi_ros.risk.METHODS; null: the risk package's "
+                           "DEFAULT_METHOD)",
                            nullable=True),
         "plan_estimator": Field("str", "exact", "risk estimator for the applied plan's CP (diagnostics, fallback); "
                                 "null: the same as estimator", nullable=True),

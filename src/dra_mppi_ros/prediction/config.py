@@ -1,4 +1,4 @@
-"""Predictor parameters: :data:`PREDICTOR_SCHEMA`, mirrored by ``config/predictor.yaml``."""
+"""Predictor parameters: :data:`PREDICTOR_SCHEMA` (``config/predictor.yaml``: its rendering, scripts/write_configs)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,9 @@ MARKOV_CHAIN_SCHEMA = Schema(
         "infer_state_from_heading": Field(
             "bool", True,
             "a pedestrian heading closer to the diagonal than to the horizontal (> 22.5 deg) is taken to be "
-            "in the diagonal state already: one diagonal mode with weight 1 along its own y sign",
+            "in the diagonal state already: one diagonal mode with weight 1 along its own y sign. false: every agent "
+            "starts horizontal (the paper's text); a pedestrian that has turned is then forecast walking straight on "
+            "(90% SR vs 100% at 8 pedestrians)",
         ),
     },
     doc="Markov-chain mixture predictor (paper: Pedestrians with Mixture of Gaussians).",

@@ -1,4 +1,4 @@
-"""Tracker parameters: :data:`TRACKER_SCHEMA`, mirrored by ``config/tracker.yaml``."""
+"""Tracker parameters: :data:`TRACKER_SCHEMA` (``config/tracker.yaml``: its rendering, scripts/write_configs)."""
 
 from __future__ import annotations
 

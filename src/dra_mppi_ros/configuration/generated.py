@@ -1,0 +1,124 @@
+"""The configuration files generated from their schemas: :data:`CONFIG_FILES`, one entry per file of ``config/``.
+
+Each default file (``config/planner.yaml``, ...) is :func:`~dra_mppi_ros.configuration.render.render_yaml` of
+its schema under a header saying what the file is for: the schema is the one place a default, a doc or a range
+is written. ``scripts/write_configs`` rewrites the files, ``scripts/write_configs --check`` names those that
+differ (a test fails on them). Files of overrides (``planner_paper.yaml``, ``experiments_stress.yaml``,
+``scenarios/*.yaml``) are written by hand and are not listed.
+
+Schemas are named as ``module:ATTRIBUTE`` and imported when a file is rendered: the schemas live with the code
+that uses them, above this package (and one of them with an app, the campaign's).
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from dataclasses import dataclass
+from typing import List, Optional, Sequence
+
+from dra_mppi_ros.configuration.files import source_config_dir
+from dra_mppi_ros.configuration.render import render_yaml
+from dra_mppi_ros.configuration.schema import Schema
+
+__all__ = ["CONFIG_FILES", "ConfigFile", "config_file", "stale_files", "write_files"]
+
+#: The header's last paragraph: where the file comes from and how to change it.
+GENERATED_NOTE = (
+    "Generated from %s by scripts/write_configs; do not edit it here: edit the schema (defaults, docs), "
+    "then rerun scripts/write_configs (--check names the files that differ)."
+)
+
+
+@dataclass(frozen=True)
+class ConfigFile:
+    """One generated file: its name under ``config/``, its schema (``module:ATTRIBUTE``) and what it is for."""
+
+    name: str
+    schema_ref: str
+    purpose: str
+
+    def schema(self) -> Schema:
+        module, _, attribute = self.schema_ref.partition(":")
+        return getattr(importlib.import_module(module), attribute)
+
+    def header(self) -> str:
+        return self.purpose.strip("\n") + "\n\n" + GENERATED_NOTE % self.schema_ref.replace(":", ".")
+
+    def render(self) -> str:
+        return render_yaml(self.schema(), self.header())
+
+
+CONFIG_FILES = (
+    ConfigFile("planner.yaml", "dra_mppi_ros.planning.config:PLANNER_SCHEMA", """\
+DRA-MPPI planner (validated by dra_mppi_ros.planning.config.PLANNER_SCHEMA; unknown keys are errors).
+Paper values: K=400, T=20, dt=0.2 s, N_mc=20000, sigma=0.05, v_ref=2 m/s, eta in [5, 10].
+The cost weights are this implementation's (the paper gives none): a risk violation (risk_hard per
+step) outweighs any tracking/speed/rotation cost a rollout can collect; risk_soft keeps CP low even
+below sigma; tracking is soft enough to leave the centreline by ~2 m to pass a pedestrian."""),
+    ConfigFile("predictor.yaml", "dra_mppi_ros.prediction.config:PREDICTOR_SCHEMA", """\
+Pedestrian predictor (dra_mppi_ros.prediction.make_predictor), validated by PREDICTOR_SCHEMA."""),
+    ConfigFile("tracker.yaml", "dra_mppi_ros.tracking.config:TRACKER_SCHEMA", """\
+Pedestrian tracker (dra_mppi_ros.tracking.MultiTargetTracker), validated by TRACKER_SCHEMA.
+One constant-velocity Kalman filter per pedestrian, state [x, y, vx, vy]."""),
+    ConfigFile("simulator.yaml", "dra_mppi_ros.simulation.social_force:SIMULATOR_SCHEMA", """\
+Social-force crowd (dra_mppi_ros.simulation.social_force), validated by SIMULATOR_SCHEMA.
+A scenario's `simulator:` section overrides any of these keys for that scenario.
+Sources: libpedsim (C. Gloor) as shipped with pedsim_ros (ped_agent.cpp, ped_waypoint.cpp), the pedsim_ros
+simulator's force factors, Helbing & Molnar, Phys. Rev. E 51 (1995), Moussaid et al., Proc. R. Soc. B 276 (2009)."""),
+    ConfigFile("scoring.yaml", "dra_mppi_ros.evaluation.config:SCORING_SCHEMA", """\
+Offline bag scoring (dra_mppi_ros.evaluation), validated by SCORING_SCHEMA.
+The scenario itself (radii, goal, timeout) comes from each bag's /scenario message."""),
+    ConfigFile("experiments.yaml", "dra_mppi_ros.experiments.campaign:EXPERIMENTS_SCHEMA", """\
+The paper's comparison (Tables I and II) reproduced by scripts/run_paper_experiments (make experiments).
+Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign). Paths relative to the working
+directory, except scenarios and planner_config, which are looked up in config/ when not found there.
+The stress suite and the open-space scenarios are a second campaign, config/experiments_stress.yaml
+(30 runs per cell, the four planners, seeds 20000+), so that this one stays the paper's and `make experiments`
+stays feasible:
+  make experiments ARGS="--config config/experiments_stress.yaml"
+"""),
+)
+
+
+def config_file(name: str) -> ConfigFile:
+    """The entry of ``name`` (e.g. ``"planner.yaml"``); KeyError naming the generated files."""
+    for entry in CONFIG_FILES:
+        if entry.name == name:
+            return entry
+    raise KeyError("%s is not a generated config file (those are: %s)"
+                   % (name, ", ".join(entry.name for entry in CONFIG_FILES)))
+
+
+def stale_files(directory: Optional[str] = None, files: Sequence[ConfigFile] = CONFIG_FILES) -> List[str]:
+    """Paths of the files in ``directory`` (default: the source tree's ``config/``) that are missing or differ
+    from their rendering."""
+    directory = source_config_dir() if directory is None else directory
+    stale = []
+    for entry in files:
+        path = os.path.join(directory, entry.name)
+        if _read(path) != entry.render():
+            stale.append(path)
+    return stale
+
+
+def write_files(directory: Optional[str] = None, files: Sequence[ConfigFile] = CONFIG_FILES) -> List[str]:
+    """Write every file that is missing or differs from its rendering; the paths written."""
+    directory = source_config_dir() if directory is None else directory
+    written = []
+    for entry in files:
+        path = os.path.join(directory, entry.name)
+        text = entry.render()
+        if _read(path) != text:
+            with open(path, "w", encoding="utf-8") as stream:
+                stream.write(text)
+            written.append(path)
+    return written
+
+
+def _read(path: str) -> Optional[str]:
+    try:
+        with open(path, encoding="utf-8") as stream:
+            return stream.read()
+    except FileNotFoundError:
+        return None
