@@ -12,8 +12,8 @@ import yaml
 
 from dra_mppi_ros.configuration import Field, Schema, config_path, load_validated, render_yaml
 from dra_mppi_ros.configuration.files import source_config_dir
-from dra_mppi_ros.configuration.generated import CONFIG_FILES, ConfigFile, config_file, stale_files
 from dra_mppi_ros.configuration.render import WIDTH
+from dra_mppi_ros.tools.config_files import CONFIG_FILES, ConfigFile, config_file, stale_files
 from dra_mppi_ros.tools.write_configs import main
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 from typing import Dict, List, Set
 
 import pytest
@@ -15,6 +16,10 @@ ROS_ROOTS = {"rospy", "genpy", "roslib", "rosgraph", "tf2_ros", "tf2_py", "actio
              "diagnostic_updater", "roslaunch", "rosbag"}
 MSG_PACKAGES = {"std_msgs", "geometry_msgs", "nav_msgs", "tf2_msgs", "visualization_msgs", "actionlib_msgs",
                 "move_base_msgs", "diagnostic_msgs", "rosgraph_msgs"}
+
+
+#: A string that names a module for a lazy import: ``dra_mppi_ros.x.y`` or ``dra_mppi_ros.x.y:ATTRIBUTE``.
+LAZY = re.compile(r"^dra_mppi_ros(\.\w+)+(:\w+)?$")
 
 
 def _module_name(path: str) -> str:
@@ -45,6 +50,8 @@ def _imports() -> Dict[str, Set[str]]:
                         base = ".".join(parts + ([base] if base else []))
                     names.add(base)
                     names.update("%s.%s" % (base, alias.name) for alias in node.names)
+                elif isinstance(node, ast.Constant) and isinstance(node.value, str) and LAZY.match(node.value):
+                    names.add(node.value.split(":")[0])  # a module named for a lazy import ("pkg.mod:ATTR")
             found[module] = names
     return found
 
@@ -75,7 +82,8 @@ def test_only_the_ros_layer_imports_ros():
 @pytest.mark.parametrize("app", ["dra_mppi_ros.experiments", "dra_mppi_ros.bench"])
 def test_no_library_module_imports_the_apps(app):
     def allowed(module: str) -> bool:
-        return module.startswith(("dra_mppi_ros.experiments", "dra_mppi_ros.bench"))
+        # tools.config_files names every layer's schema (the campaign's too) to render config/: set-up tooling
+        return module.startswith(("dra_mppi_ros.experiments", "dra_mppi_ros.bench", "dra_mppi_ros.tools.config_files"))
 
     assert _offenders(allowed, lambda name: name == app or name.startswith(app + ".")) == []
 
@@ -95,7 +103,7 @@ def test_only_the_simulator_node_and_the_apps_import_the_simulator():
     """The run contract (``task/``) is neutral: robot nodes, the scorer and the core read it without the simulator."""
     def allowed(module: str) -> bool:
         return module.startswith(("dra_mppi_ros.simulation", "dra_mppi_ros.experiments", "dra_mppi_ros.bench")) or \
-            module == "dra_mppi_ros.ros.simulator_node"
+            module in ("dra_mppi_ros.ros.simulator_node", "dra_mppi_ros.tools.config_files")
 
     offenders = _offenders(allowed, lambda name: name == "dra_mppi_ros.simulation" or
                            name.startswith("dra_mppi_ros.simulation."))

@@ -5,7 +5,8 @@ Each core module declares a :class:`Schema` next to the code that uses it (``PLA
 or a rosparam dictionary into a plain dict with defaults filled in, or raise :class:`ConfigError`
 naming the offending key. All YAML is read through :func:`parse_yaml` (``load_yaml`` for files), which
 also rejects a key given twice in one mapping, naming the key and its lines. The default files of ``config/``
-are :func:`render_yaml` of their schemas (:mod:`.generated` lists them, ``scripts/write_configs`` writes them).
+are :func:`render_yaml` of their schemas (:mod:`dra_mppi_ros.tools.config_files` lists them,
+``scripts/write_configs`` writes them).
 """
 
 from __future__ import annotations

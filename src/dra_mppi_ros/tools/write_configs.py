@@ -1,6 +1,6 @@
 """``scripts/write_configs``: write the default files of ``config/`` from their schemas.
 
-Without arguments every file of :data:`dra_mppi_ros.configuration.generated.CONFIG_FILES` that differs from its
+Without arguments every file of :data:`dra_mppi_ros.tools.config_files.CONFIG_FILES` that differs from its
 schema's rendering is rewritten (the others are left untouched). ``--check`` writes nothing and names each file
 that differs or is missing: exit status 1 when there is one, 0 when all match. ``--dir`` works on another folder
 than the source tree's ``config/``. Exit status 2: a schema cannot be rendered or a file cannot be written.
@@ -13,7 +13,7 @@ import sys
 from typing import List, Optional
 
 from dra_mppi_ros.configuration.files import source_config_dir
-from dra_mppi_ros.configuration.generated import CONFIG_FILES, stale_files, write_files
+from dra_mppi_ros.tools.config_files import CONFIG_FILES, stale_files, write_files
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,7 +7,9 @@ differ (a test fails on them). Files of overrides (``planner_paper.yaml``, ``exp
 ``scenarios/*.yaml``) are written by hand and are not listed.
 
 Schemas are named as ``module:ATTRIBUTE`` and imported when a file is rendered: the schemas live with the code
-that uses them, above this package (and one of them with an app, the campaign's).
+that uses them, one of them with an app (the campaign's ``EXPERIMENTS_SCHEMA``), which is why this registry is
+set-up tooling (``tools/``, beside the script that writes the files) and not part of ``configuration/``, which
+the library's core uses.
 """
 
 from __future__ import annotations
