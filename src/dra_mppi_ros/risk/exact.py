@@ -292,9 +292,9 @@ class ExactEstimator(RiskEstimator):
             r, var, kind, degree, coef, weight, agent = (pairs[name][near] for name in (
                 "r", "var", "kind", "degree", "coef", "weight", "agent"))
             ex, ey, minor_std, major_std = (pairs[name][near] for name in ("ex", "ey", "minor_std", "major_std"))
-            order = np.argsort(qx, axis=1, kind="stable")
-            xs = np.ascontiguousarray(np.take_along_axis(qx, order, axis=1))
-            ys = np.ascontiguousarray(np.take_along_axis(qy, order, axis=1))
+            order = np.empty((steps, k), dtype=np.int64)
+            xs, ys = np.empty((steps, k)), np.empty((steps, k))
+            self._kernel[3](qx, qy, order, xs, ys)
             mx, my = np.ascontiguousarray(mu[:, 0]), np.ascontiguousarray(mu[:, 1])
             aniso = kind == _KERNEL_ANISOTROPIC
             capacity = int(aniso.sum()) * k

@@ -182,18 +182,49 @@ def _series_table(y, degree, kind, inv_factorials, coef):  # pragma: no cover - 
             coef[g, m] = (tail if tail > 0.0 else 0.0) * inv_factorials[m]
 
 
-Kernels = Tuple[Callable[..., int], Callable[..., int], Callable[..., None]]
+def _sort_rows(qx, qy, order, xs, ys):  # pragma: no cover - compiled
+    """Each step's rollouts sorted by x: ``order`` [T, K] the rollout of each sorted slot, ``xs`` / ``ys`` [T, K]
+    their x / y in that order. Step 0 by a full argsort, each later step by insertion sort from the previous
+    step's order (rollouts move little per step, so that is nearly linear in K)."""
+    n_steps, k_total = qx.shape
+    if n_steps == 0:
+        return
+    first = np.argsort(qx[0])
+    for j in range(k_total):
+        order[0, j] = first[j]
+    for t in range(1, n_steps):
+        for j in range(k_total):
+            order[t, j] = order[t - 1, j]
+        row = qx[t]
+        for j in range(1, k_total):
+            k = order[t, j]
+            x = row[k]
+            i = j - 1
+            while i >= 0 and row[order[t, i]] > x:
+                order[t, i + 1] = order[t, i]
+                i -= 1
+            order[t, i + 1] = k
+    for t in range(n_steps):
+        for j in range(k_total):
+            k = order[t, j]
+            xs[t, j] = qx[t, k]
+            ys[t, j] = qy[t, k]
+
+
+Kernels = Tuple[Callable[..., int], Callable[..., int], Callable[..., None], Callable[..., None]]
 _KERNELS: Optional[Kernels] = None
 
 
 def _jit(cache: bool) -> Kernels:
     jit = numba.njit(cache=cache, nogil=True, fastmath=False)
-    return jit(_list_anisotropic), jit(_accumulate), jit(_series_table)
+    return jit(_list_anisotropic), jit(_accumulate), jit(_series_table), jit(_sort_rows)
 
 
 def _warm_up(kernels: Kernels) -> None:
     """One call of each on tiny inputs of the production types, every kind once (compiles, or loads the cache)."""
-    listing, accumulate, series = kernels
+    listing, accumulate, series, sort_rows = kernels
+    grid = np.array([[0.3, 0.1, 0.2], [0.1, 0.3, 0.2]])
+    sort_rows(grid, grid.copy(), np.zeros((2, 3), dtype=np.int64), np.zeros((2, 3)), np.zeros((2, 3)))
     series(np.full(3, 0.5), np.array([2, 0, 0], dtype=np.int64), np.array([SERIES, HERMITE, ANISOTROPIC],
                                                                            dtype=np.int64),
            np.ones(3), np.zeros((3, 3)))
@@ -218,9 +249,9 @@ def _warm_up(kernels: Kernels) -> None:
 
 
 def compile_kernel() -> Kernels:
-    """``(list_anisotropic, accumulate, series_table)`` jitted, compiled (or loaded from the cache) and warmed up once
-    per process. Raises ``ImportError`` / numba errors when numba cannot compile here (the caller falls back to
-    torch)."""
+    """``(list_anisotropic, accumulate, series_table, sort_rows)`` jitted, compiled (or loaded from the cache)
+    and warmed up once per process. Raises ``ImportError`` / numba errors when numba cannot compile here (the
+    caller falls back to torch)."""
     global _KERNELS
     if _KERNELS is None:
         try:
