@@ -130,7 +130,7 @@ class ExactEstimator(RiskEstimator):
     name = "exact"
 
     def __init__(self, device: Optional[Union[str, torch.device]] = None,
-                 dtype: torch.dtype = torch.float32, chunk: int = 2048, cull: bool = True) -> None:
+                 dtype: torch.dtype = torch.float32, chunk: int = KERNEL_CHUNK, cull: bool = True) -> None:
         super().__init__(device, dtype)
         if chunk < 1:
             raise ValueError("chunk must be positive")
