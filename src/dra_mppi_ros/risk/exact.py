@@ -9,15 +9,15 @@ of the K · T · Q entries with 48 pedestrians × 4 modes around the robot).
 
 On CPU tensors with numba the compiled path runs (:mod:`.exact_kernel`, float64 inside): rollouts sorted
 by x per step, each pair visits only the rollouts within its reach, the isotropic entries are evaluated
-in the loop and the surviving anisotropic entries listed for the vectorised Legendre kernel below, the
+in the loop and the surviving anisotropic entries listed for the vectorised anisotropic kernel below, the
 joint accumulated per step — no [pairs, K] temporaries. Otherwise (CUDA, no numba) the torch path:
 isotropic pairs reached by some rollout are evaluated densely over K (a dense SIMD pass is cheaper than
 gathering there), anisotropic ones only at their surviving entries. Kernels:
 
 - isotropic (Σ = s² I to 1e-6 relative) → the Poisson series (y = r²/2s² < 16) bucketed by the
   Horner degree its y needs, or Gauss–Hermite for sharper modes (see :mod:`.disc_mass`);
-- anisotropic → the rotated 1-D Gauss–Legendre kernel, evaluated only for the entries with
-  |m₁| < r + kσ₁ and |m₂| < r + kσ₂ in the mode's eigenbasis, in chunks.
+- anisotropic → :func:`.disc_mass.anisotropic_mass` (a rule and node count per entry), evaluated only
+  for the entries with |m₁| < r + kσ₁ and |m₂| < r + kσ₂ in the mode's eigenbasis, in chunks.
 
 ``cull=False`` evaluates every entry (the reference of the culling tests; in float32 far entries then
 carry the kernels' rounding noise, ~1e-8, which culling removes).
@@ -41,7 +41,7 @@ from dra_mppi_ros.risk.inputs import MIN_STD, MixtureInputs
 
 #: Relative tolerance under which a covariance counts as isotropic.
 ISOTROPY_TOLERANCE = 1e-6
-#: Batch of the anisotropic entries the compiled path hands to the vectorised Legendre kernel.
+#: Batch of the anisotropic entries the compiled path hands to the vectorised anisotropic kernel.
 KERNEL_CHUNK = 16384
 #: Largest change of the joint CP of any (rollout, step) that culling may cause (see :func:`cull_sigmas`).
 CULL_TOLERANCE = 1e-9

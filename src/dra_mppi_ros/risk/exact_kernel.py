@@ -2,10 +2,10 @@
 weighted disc mass, accumulated per (step, agent, rollout), in one fused loop (float64 throughout).
 
 Same formulas as the torch kernels of :mod:`.disc_mass` (Poisson series by Horner with the degree of
-the pair's bucket, Gauss–Hermite for sharp isotropic modes, the rotated 24-node Gauss–Legendre
-integral for anisotropic ones, run vectorised in torch on the entries the kernel lists) and the same
+the pair's bucket, Gauss–Hermite for sharp isotropic modes; for anisotropic ones the rules of
+:func:`.disc_mass.anisotropic_mass`, run vectorised in torch on the entries the kernel lists) and the same
 culling bound (:func:`.exact.cull_sigmas`), but no
-[pairs, K] temporaries: the rollouts of each step are sorted by x once per call, each (step, mode)
+[pairs, K] temporaries: the rollouts of each step are sorted by x once per call (:func:`_sort_rows`), each (step, mode)
 pair visits only the rollouts whose x is within its reach (two binary searches), and an entry is
 evaluated only when its distance passes the bound. No allocation inside the loop.
 
@@ -22,7 +22,7 @@ import numba
 import numpy as np
 
 #: ``kind`` codes of a pair: 0 .. HERMITE - 1 Poisson series (the degree is in ``degree``),
-#: HERMITE Gauss–Hermite (node table row in ``degree``), ANISOTROPIC the Legendre kernel.
+#: HERMITE Gauss–Hermite (node table row in ``degree``), ANISOTROPIC the vectorised anisotropic kernel.
 SERIES = 0
 HERMITE = 1
 ANISOTROPIC = 2
