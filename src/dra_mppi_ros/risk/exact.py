@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any, Callable, Dict, Optional, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, Optional, Tuple, Union
 
 import numpy as np
 import torch
@@ -38,6 +38,9 @@ import torch
 from dra_mppi_ros.risk import disc_mass
 from dra_mppi_ros.risk.estimator import RiskEstimator
 from dra_mppi_ros.risk.inputs import MIN_STD, MixtureInputs
+
+if TYPE_CHECKING:  # numba is optional: the kernel module is imported when it compiles
+    from dra_mppi_ros.risk.exact_kernel import Kernels
 
 #: Relative tolerance under which a covariance counts as isotropic.
 ISOTROPY_TOLERANCE = 1e-6
@@ -91,7 +94,7 @@ _BUCKET_LIMITS = tuple((degree, min(max_y, disc_mass.SERIES_MAX_Y)) for degree, 
 _INV_FACTORIALS = np.array([1.0 / math.factorial(n) for n in range(disc_mass.SERIES_DEGREES[-1] + 1)])
 
 
-def cpu_kernel() -> Optional[Tuple[Callable[..., Any], ...]]:
+def cpu_kernel() -> Optional[Kernels]:
     """The compiled CPU kernel of :mod:`.exact_kernel` (compiled once per process, at the first estimator's
     construction), or None when numba is not importable or cannot compile here (then the torch path runs)."""
     if "kernel" not in _KERNEL_STATE:
@@ -254,7 +257,7 @@ class ExactEstimator(RiskEstimator):
             raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
         coef = np.zeros((iso.size, disc_mass.SERIES_DEGREES[-1] + 1))
         # P(n+1, y) / n! up to each series pair's degree: the kernel's Horner chain then needs no division.
-        self._kernel[2](y, degree, kind, _INV_FACTORIALS, coef)
+        self._kernel.series_table(y, degree, kind, _INV_FACTORIALS, coef)
         table = {
             "r": r, "var": var, "reach": reach, "major_std": major_std, "minor_std": minor_std,
             "ex": -np.sin(angle), "ey": np.cos(angle), "kind": kind, "degree": degree, "coef": coef,
@@ -268,7 +271,7 @@ class ExactEstimator(RiskEstimator):
     def _kernel_path(self, inputs: MixtureInputs, per_agent: bool) -> torch.Tensor:
         """The compiled path (:mod:`.exact_kernel`, float64 inside): the joint CP [K, T] or, with
         ``per_agent``, P^o laid out [T, N_o, K]."""
-        listing, accumulate = self._kernel[:2]
+        listing, accumulate = self._kernel.list_anisotropic, self._kernel.accumulate
         k, steps, n_q, n_o = inputs.num_rollouts, inputs.horizon, inputs.num_modes, inputs.num_agents
         sigmas = cull_sigmas(n_o)
         pairs = self._pair_table(inputs)
@@ -294,7 +297,7 @@ class ExactEstimator(RiskEstimator):
             ex, ey, minor_std, major_std = (pairs[name][near] for name in ("ex", "ey", "minor_std", "major_std"))
             order = np.empty((steps, k), dtype=np.int64)
             xs, ys = np.empty((steps, k)), np.empty((steps, k))
-            self._kernel[3](qx, qy, order, xs, ys)
+            self._kernel.sort_rows(qx, qy, order, xs, ys)
             mx, my = np.ascontiguousarray(mu[:, 0]), np.ascontiguousarray(mu[:, 1])
             aniso = kind == _KERNEL_ANISOTROPIC
             capacity = int(aniso.sum()) * k

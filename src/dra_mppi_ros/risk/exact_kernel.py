@@ -16,7 +16,7 @@ after a warm-up call on tiny inputs, so that compilation is paid at the estimato
 from __future__ import annotations
 
 import math
-from typing import Callable, Optional, Tuple
+from typing import Callable, NamedTuple, Optional
 
 import numba
 import numpy as np
@@ -211,13 +211,21 @@ def _sort_rows(qx, qy, order, xs, ys):  # pragma: no cover - compiled
             ys[t, j] = qy[t, k]
 
 
-Kernels = Tuple[Callable[..., int], Callable[..., int], Callable[..., None], Callable[..., None]]
+class Kernels(NamedTuple):
+    """The jitted functions of this module, by name."""
+
+    list_anisotropic: Callable[..., int]
+    accumulate: Callable[..., int]
+    series_table: Callable[..., None]
+    sort_rows: Callable[..., None]
+
+
 _KERNELS: Optional[Kernels] = None
 
 
 def _jit(cache: bool) -> Kernels:
     jit = numba.njit(cache=cache, nogil=True, fastmath=False)
-    return jit(_list_anisotropic), jit(_accumulate), jit(_series_table), jit(_sort_rows)
+    return Kernels(jit(_list_anisotropic), jit(_accumulate), jit(_series_table), jit(_sort_rows))
 
 
 def _warm_up(kernels: Kernels) -> None:
