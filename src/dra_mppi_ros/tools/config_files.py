@@ -17,7 +17,7 @@ from __future__ import annotations
 import importlib
 import os
 from dataclasses import dataclass
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 from dra_mppi_ros.configuration.files import source_config_dir
 from dra_mppi_ros.configuration.render import render_yaml
@@ -92,29 +92,31 @@ def config_file(name: str) -> ConfigFile:
                    % (name, ", ".join(entry.name for entry in CONFIG_FILES)))
 
 
+def _differing(directory: Optional[str], files: Sequence[ConfigFile]) -> List[Tuple[str, str]]:
+    """``(path, rendering)`` of each file in ``directory`` (default: the source tree's ``config/``) that is
+    missing or differs from its rendering."""
+    directory = source_config_dir() if directory is None else directory
+    out = []
+    for entry in files:
+        path, text = os.path.join(directory, entry.name), entry.render()
+        if _read(path) != text:
+            out.append((path, text))
+    return out
+
+
 def stale_files(directory: Optional[str] = None, files: Sequence[ConfigFile] = CONFIG_FILES) -> List[str]:
     """Paths of the files in ``directory`` (default: the source tree's ``config/``) that are missing or differ
     from their rendering."""
-    directory = source_config_dir() if directory is None else directory
-    stale = []
-    for entry in files:
-        path = os.path.join(directory, entry.name)
-        if _read(path) != entry.render():
-            stale.append(path)
-    return stale
+    return [path for path, _ in _differing(directory, files)]
 
 
 def write_files(directory: Optional[str] = None, files: Sequence[ConfigFile] = CONFIG_FILES) -> List[str]:
     """Write every file that is missing or differs from its rendering; the paths written."""
-    directory = source_config_dir() if directory is None else directory
     written = []
-    for entry in files:
-        path = os.path.join(directory, entry.name)
-        text = entry.render()
-        if _read(path) != text:
-            with open(path, "w", encoding="utf-8") as stream:
-                stream.write(text)
-            written.append(path)
+    for path, text in _differing(directory, files):
+        with open(path, "w", encoding="utf-8") as stream:
+            stream.write(text)
+        written.append(path)
     return written
 
 
