@@ -17,12 +17,18 @@ CPU = torch.device("cpu")
 
 
 def estimators(dtype=torch.float64):
-    """Culled (compiled path where numba is there), culled torch path, and the unculled reference."""
-    culled = make_estimator("exact", dtype=dtype)
+    """(culled, reference) per path: the culled torch path against the unculled torch estimator and, where numba
+    is there, the compiled path against itself evaluating every entry (its kernels are more accurate than the
+    torch path's, so each path is checked against its own unculled self)."""
     torch_path = make_estimator("exact", dtype=dtype)
     torch_path._kernel = None
-    reference = make_estimator("exact", dtype=dtype, cull=False)
-    return culled, torch_path, reference
+    pairs = [(torch_path, make_estimator("exact", dtype=dtype, cull=False))]
+    compiled = make_estimator("exact", dtype=dtype)
+    if compiled._kernel is not None:
+        everything = make_estimator("exact", dtype=dtype)
+        everything.kernel_sigmas = math.inf
+        pairs.append((compiled, everything))
+    return pairs
 
 
 def rotation(angle: float) -> np.ndarray:
@@ -40,14 +46,14 @@ def test_cull_sigmas_is_the_smallest_k_meeting_the_tolerance(agents):
 @pytest.mark.parametrize("modes,anisotropic", [(1, False), (1, True), (4, True), (4, False)])
 def test_culled_equals_unculled_on_random_crowds(modes, anisotropic):
     rng = np.random.default_rng(11 + modes + 10 * anisotropic)
-    culled, torch_path, reference = estimators()
     for _ in range(2):
         scene = crowd_scene(rng, agents=int(rng.integers(4, 12)), modes=modes, anisotropic=anisotropic, rollouts=50,
                             horizon=10)
         inputs = prepare_inputs(*scene.arrays, CPU, torch.float64)
-        expected_agents = reference.agent_probabilities(inputs)
-        expected = reference(*scene.arrays)
-        for est in (culled, torch_path):
+        for est, reference in estimators():
+            expected_agents = reference.agent_probabilities(inputs)
+            expected = reference(*scene.arrays)
+            assert reference.stats["evaluated"] == reference.stats["candidates"]
             assert (est.agent_probabilities(inputs) - expected_agents).abs().max() < 1e-9
             got = est(*scene.arrays)
             assert (got - expected).abs().max() < CULL_TOLERANCE
@@ -56,10 +62,9 @@ def test_culled_equals_unculled_on_random_crowds(modes, anisotropic):
 
 def test_culled_float32_matches_within_rounding():
     rng = np.random.default_rng(5)
-    culled, torch_path, reference = estimators(torch.float32)
     scene = crowd_scene(rng, agents=6, modes=4, anisotropic=True, rollouts=50, horizon=10)
-    expected = reference(*scene.arrays)
-    for est in (culled, torch_path):
+    expected = make_estimator("exact", dtype=torch.float64, cull=False)(*scene.arrays).to(torch.float32)
+    for est, _ in estimators(torch.float32):
         got = est(*scene.arrays)
         assert got.dtype == torch.float32
         assert (got - expected).abs().max() < 2e-6
@@ -96,10 +101,9 @@ def test_entries_right_at_the_bound(std1, std2, angle):
     means[1, 0, 0] = centre + [50.0, 0.0]
     covs = np.broadcast_to(cov, (n_o, 1, 1, 2, 2)).copy()
     weights = np.ones((n_o, 1))
-    culled, torch_path, reference = estimators()
-    expected = reference(positions, means, covs, weights, r)
-    assert float(expected.max()) < 1.0  # some entries are inside the reach, some beyond
-    for est in (culled, torch_path):
+    for est, reference in estimators():
+        expected = reference(positions, means, covs, weights, r)
+        assert float(expected.max()) < 1.0  # some entries are inside the reach, some beyond
         got = est(positions, means, covs, weights, r)
         assert (got - expected).abs().max() < CULL_TOLERANCE
     # Beyond the reach of the major axis the mass is below the bound (the proof's claim).
@@ -131,9 +135,8 @@ def test_mixture_with_sharp_and_wide_modes():
             covs[o, m] = rot @ np.diag([s1**2, s2**2]) @ rot.T
     weights = np.array([[0.5, 0.3, 0.2], [0.2, 0.0, 0.8], [1.0, 0.0, 0.0]])
     positions = rng.uniform(-4, 4, (300, steps, 2))
-    culled, torch_path, reference = estimators()
-    expected = reference(positions, means, covs, weights, 0.55)
-    for est in (culled, torch_path):
+    for est, reference in estimators():
+        expected = reference(positions, means, covs, weights, 0.55)
         assert (est(positions, means, covs, weights, 0.55) - expected).abs().max() < CULL_TOLERANCE
 
 
@@ -181,3 +184,25 @@ def test_the_pair_table_is_reused_only_for_the_same_prediction():
     assert not torch.equal(widened, first)
     other = covariances.clone() * 0.5
     assert torch.equal(shared(positions, means, other, weights, radius), first)
+
+
+def test_compiled_path_with_an_agent_s_modes_not_contiguous():
+    """The compiled path folds an agent once its last pair of a step is done; inputs whose modes are not grouped by
+    agent (any hand-built MixtureInputs) are regrouped first and give the same CP as the grouped ones."""
+    import dataclasses
+
+    rng = np.random.default_rng(31)
+    scene = crowd_scene(rng, agents=6, modes=3, anisotropic=True, rollouts=80, horizon=6)
+    est = make_estimator("exact", dtype=torch.float64)
+    if est._kernel is None:
+        pytest.skip("numba is not importable here")
+    inputs = prepare_inputs(*scene.arrays, CPU, torch.float64)
+    perm = torch.from_numpy(rng.permutation(inputs.num_modes))
+    assert bool((inputs.agent[perm][1:] < inputs.agent[perm][:-1]).any())
+    shuffled = dataclasses.replace(inputs, means=inputs.means[perm], covariances=inputs.covariances[perm],
+                                   weights=inputs.weights[perm], agent=inputs.agent[perm], radius=inputs.radius[perm])
+    grouped = est.joint_probability(inputs)
+    again = make_estimator("exact", dtype=torch.float64)
+    assert (again.joint_probability(shuffled) - grouped).abs().max() < 1e-14
+    assert (again.agent_probabilities(shuffled) - est.agent_probabilities(inputs)).abs().max() < 1e-14
+    assert float(grouped.max()) > 1e-3

@@ -174,3 +174,47 @@ def test_estimator_object_reuse_is_stateless():
     first = est(positions, means, covs, weights, R)
     est(positions + 3.0, means, covs, weights, R)
     assert torch.equal(first, est(positions, means, covs, weights, R))
+
+
+def _disc_mass_mpmath(y: float, mus: np.ndarray) -> np.ndarray:
+    """Pr(‖δ − q‖ ≤ r) for δ ~ N(μ, s² I), y = r²/2s², at each μ = ‖μ − q‖²/2s² of ``mus``, to 30 digits
+    (mpmath): the Poisson series Σ_n Pois(n; μ) P(n+1, y). (scipy's ncx2.cdf errs by up to ~4e-10 in the tail.)"""
+    import mpmath
+
+    with mpmath.workdps(30):
+        y_ = mpmath.mpf(y)
+        terms = int(y + 12 * math.sqrt(y) + 60)  # beyond, P(n+1, y) < 1e-30
+        lower = [mpmath.gammainc(n + 1, 0, y_, regularized=True) for n in range(terms)]
+        out = []
+        for mu in mus:
+            mu_ = mpmath.mpf(float(mu))
+            weight, total = mpmath.exp(-mu_), mpmath.mpf(0)
+            for n in range(terms):
+                total += weight * lower[n]
+                weight *= mu_ / (n + 1)
+            out.append(float(total))
+        return np.array(out)
+
+
+@pytest.mark.parametrize("y", [0.01, 0.5, 4.0, 15.9, 16.1, 23.9, 24.1, 50.0, 72.0, 99.9, 100.1, 150.0])
+def test_compiled_path_matches_the_disc_mass_across_the_series_range(y):
+    """The compiled path (float64) serves y = r²/2s² ≤ 100 with the Poisson series truncated at 1e-10 (the torch
+    path stops at 16 with a 1e-7 bound) and Gauss–Hermite above; every entry evaluated (no culling), against a
+    30-digit reference from the centre to the culling reach (a second, far agent makes N_o = 2)."""
+    pytest.importorskip("mpmath")
+    from dra_mppi_ros.risk.exact import COMPILED_SERIES_MAX_Y, cull_sigmas
+
+    est = make_estimator("exact", dtype=torch.float64)
+    if est._kernel is None:
+        pytest.skip("numba is not importable here")
+    est.kernel_sigmas = math.inf
+    s = R / math.sqrt(2.0 * y)
+    d = np.linspace(0.0, R + cull_sigmas(2) * s, 41)
+    positions = np.stack([d, np.zeros_like(d)], axis=-1)[:, None, :]
+    means = np.zeros((2, 1, 1, 2))
+    means[1, 0, 0] = [100.0, 0.0]
+    covs = np.broadcast_to(s * s * np.eye(2), (2, 1, 1, 2, 2)).copy()
+    got = est(positions, means, covs, np.ones((2, 1)), R).numpy()[:, 0]
+    expected = _disc_mass_mpmath(y, d * d / (2 * s * s))
+    tolerance = 2e-10 if y <= COMPILED_SERIES_MAX_Y else 2e-7
+    assert np.abs(got - expected).max() < tolerance

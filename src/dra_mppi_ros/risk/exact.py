@@ -48,6 +48,13 @@ ISOTROPY_TOLERANCE = 1e-6
 KERNEL_CHUNK = 16384
 #: Largest change of the joint CP of any (rollout, step) that culling may cause (see :func:`cull_sigmas`).
 CULL_TOLERANCE = 1e-9
+#: The compiled path (float64) uses the Poisson series for isotropic modes up to this y = r²/2s² (Gauss–Hermite
+#: above), each pair truncated at the degree whose bound Pr(Pois(y) ≥ N + 2) is below the tolerance (169 terms at
+#: y = 100), at most COMPILED_MAX_DEGREE; μ is clamped at COMPILED_MAX_MU (culled entries have μ ≤ 220 at y = 100).
+COMPILED_SERIES_MAX_Y = 100.0
+COMPILED_SERIES_TOLERANCE = 1e-10
+COMPILED_MAX_DEGREE = 192
+COMPILED_MAX_MU = 500.0
 
 _LOG = logging.getLogger(__name__)
 
@@ -90,8 +97,6 @@ _KERNEL_STATE: Dict[str, Any] = {}
 _KERNEL_SERIES, _KERNEL_HERMITE, _KERNEL_ANISOTROPIC = 0, 1, 2
 #: (degree, largest y) of each series bucket, capped at SERIES_MAX_Y.
 _BUCKET_LIMITS = tuple((degree, min(max_y, disc_mass.SERIES_MAX_Y)) for degree, max_y in disc_mass.SERIES_BUCKETS)
-#: 1 / n! for n = 0 .. the largest series degree.
-_INV_FACTORIALS = np.array([1.0 / math.factorial(n) for n in range(disc_mass.SERIES_DEGREES[-1] + 1)])
 
 
 def cpu_kernel() -> Optional[Kernels]:
@@ -140,6 +145,10 @@ class ExactEstimator(RiskEstimator):
         self.chunk = int(chunk)
         self.stats: Dict[str, int] = {"candidates": 0, "pairs_near": 0, "evaluated": 0}
         self.cull = cull
+        #: The compiled path's culling k; None: :func:`cull_sigmas`. math.inf evaluates every entry there (the
+        #: reference of the compiled path's culling tests; its kernels differ from the torch path's, see
+        #: :mod:`.exact_kernel`).
+        self.kernel_sigmas: Optional[float] = None
 
     @property
     def cull(self) -> bool:
@@ -223,12 +232,16 @@ class ExactEstimator(RiskEstimator):
                 and torch.equal(cached[1], inputs.radius) and torch.equal(cached[2], inputs.agent)):
             return cached[3]
         steps, n_q, n_o = inputs.horizon, inputs.num_modes, inputs.num_agents
-        sigmas = cull_sigmas(n_o)
-        cv = inputs.covariances.detach().to(torch.float64).numpy().transpose(1, 0, 2, 3).reshape(-1, 2, 2)
+        sigmas = cull_sigmas(n_o) if self.kernel_sigmas is None else self.kernel_sigmas
+        agent_of = inputs.agent.numpy()
+        # The kernel folds an agent when its last pair of a step is done: its modes must be contiguous.
+        perm = None if bool(np.all(agent_of[1:] >= agent_of[:-1])) else np.argsort(agent_of, kind="stable")
+        pick = slice(None) if perm is None else torch.from_numpy(perm)
+        cv = inputs.covariances[pick].detach().to(torch.float64).numpy().transpose(1, 0, 2, 3).reshape(-1, 2, 2)
         a, b, c = cv[:, 0, 0], cv[:, 0, 1], cv[:, 1, 1]
         trace = a + c
         iso = (np.abs(a - c) <= ISOTROPY_TOLERANCE * trace) & (np.abs(b) <= ISOTROPY_TOLERANCE * trace)
-        r = np.tile(inputs.radius.detach().to(torch.float64).numpy(), steps)
+        r = np.tile(inputs.radius[pick].detach().to(torch.float64).numpy(), steps)
         floor = MIN_STD**2
         half_trace = 0.5 * trace
         spread = np.sqrt((0.5 * (a - c)) ** 2 + b * b)
@@ -239,14 +252,12 @@ class ExactEstimator(RiskEstimator):
         angle = 0.5 * np.arctan2(2.0 * b, a - c)
         y = r * r / (2.0 * var)
         kind = np.full(iso.size, _KERNEL_ANISOTROPIC, dtype=np.int64)
-        degree = np.zeros(iso.size, dtype=np.int64)
-        series = iso & (y <= disc_mass.SERIES_MAX_Y)
-        remaining = series.copy()
-        for bucket_degree, max_y in _BUCKET_LIMITS:
-            band = remaining & (y <= max_y)
-            degree[band] = bucket_degree
-            remaining &= ~band
+        series = iso & (y <= COMPILED_SERIES_MAX_Y)
         kind[series] = _KERNEL_SERIES
+        degree = np.zeros(iso.size, dtype=np.int64)
+        offset = np.zeros(iso.size, dtype=np.int64)
+        # P(n+1, y) yⁿ / n! up to each series pair's own degree, flat (the kernel's Horner chain in ν = d²/r²).
+        coef = self._kernel.series_table(y, kind, COMPILED_SERIES_TOLERANCE, COMPILED_MAX_DEGREE, degree, offset)
         left = iso & ~series
         for row, (min_y, _) in enumerate(disc_mass.HERMITE_NODES):
             band = left & (y >= min_y)
@@ -255,15 +266,13 @@ class ExactEstimator(RiskEstimator):
             left &= ~band
         if bool(left.any()):
             raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
-        coef = np.zeros((iso.size, disc_mass.SERIES_DEGREES[-1] + 1))
-        # P(n+1, y) / n! up to each series pair's degree: the kernel's Horner chain then needs no division.
-        self._kernel.series_table(y, degree, kind, _INV_FACTORIALS, coef)
         table = {
-            "r": r, "var": var, "reach": reach, "major_std": major_std, "minor_std": minor_std,
-            "ex": -np.sin(angle), "ey": np.cos(angle), "kind": kind, "degree": degree, "coef": coef,
+            "r": r, "var": var, "inv_y": 1.0 / y, "reach": reach, "major_std": major_std, "minor_std": minor_std,
+            "ex": -np.sin(angle), "ey": np.cos(angle), "kind": kind, "degree": degree, "offset": offset,
+            "coef": coef, "perm": perm,
             "step": np.repeat(np.arange(steps, dtype=np.int64), n_q),
-            "weight": np.tile(inputs.weights.detach().to(torch.float64).numpy(), steps),
-            "agent": np.tile(inputs.agent.numpy(), steps),
+            "weight": np.tile(inputs.weights[pick].detach().to(torch.float64).numpy(), steps),
+            "agent": np.tile(agent_of if perm is None else agent_of[perm], steps),
         }
         self._pairs = (key, inputs.radius.clone(), inputs.agent.clone(), table)
         return table
@@ -273,13 +282,14 @@ class ExactEstimator(RiskEstimator):
         ``per_agent``, P^o laid out [T, N_o, K]."""
         listing, accumulate = self._kernel.list_anisotropic, self._kernel.accumulate
         k, steps, n_q, n_o = inputs.num_rollouts, inputs.horizon, inputs.num_modes, inputs.num_agents
-        sigmas = cull_sigmas(n_o)
+        sigmas = cull_sigmas(n_o) if self.kernel_sigmas is None else self.kernel_sigmas
         pairs = self._pair_table(inputs)
         q64 = inputs.positions.detach().to(torch.float64).numpy()
         qx = np.ascontiguousarray(q64[:, :, 0].T)  # [T, K]
         qy = np.ascontiguousarray(q64[:, :, 1].T)
         # Pairs g = t * Q + i (step t, active mode i), step-major.
-        mu = inputs.means.detach().to(torch.float64).numpy().transpose(1, 0, 2).reshape(-1, 2)
+        means = inputs.means if pairs["perm"] is None else inputs.means[torch.from_numpy(pairs["perm"])]
+        mu = means.detach().to(torch.float64).numpy().transpose(1, 0, 2).reshape(-1, 2)
         step, reach = pairs["step"], pairs["reach"]
         # (step, mode) pairs that no rollout of their step can reach: the mean is r + k σ_major or more from
         # the rollouts' bounding box, hence from every disc (see cull_sigmas).
@@ -292,8 +302,8 @@ class ExactEstimator(RiskEstimator):
         agents_out = np.zeros((steps, n_o, k)) if per_agent else np.zeros((0, 0, 0))
         if near.size:
             mu, step, reach = mu[near], step[near], reach[near]
-            r, var, kind, degree, coef, weight, agent = (pairs[name][near] for name in (
-                "r", "var", "kind", "degree", "coef", "weight", "agent"))
+            r, var, inv_y, kind, degree, offset, weight, agent = (pairs[name][near] for name in (
+                "r", "var", "inv_y", "kind", "degree", "offset", "weight", "agent"))
             ex, ey, minor_std, major_std = (pairs[name][near] for name in ("ex", "ey", "minor_std", "major_std"))
             order = np.empty((steps, k), dtype=np.int64)
             xs, ys = np.empty((steps, k)), np.empty((steps, k))
@@ -319,10 +329,9 @@ class ExactEstimator(RiskEstimator):
                                                       std1[pair], std2[pair], r_t[pair])
                     a_mass[start:stop] = mass.to(torch.float64).numpy()
             h_node, h_weight, h_count = _tables()
-            scratch = np.empty((n_o, k))
-            n_iso = accumulate(xs, order, ys, step, mx, my, reach, kind, degree, coef, var, r,
-                               disc_mass.SERIES_MAX_MU, h_node, h_weight, h_count, weight, agent, a_mass, a_pair,
-                               a_col, n_a, scratch, joint, agents_out)
+            n_iso = accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, pairs["coef"], var, inv_y, r,
+                               COMPILED_MAX_MU, h_node, h_weight, h_count, weight, agent, a_mass, a_pair, a_col,
+                               n_a, joint, agents_out)
             stats["evaluated"] = int(n_iso) + int(n_a)
         self.stats = stats
         if per_agent:

@@ -1,15 +1,22 @@
 """Compiled (numba) CPU kernel of the ``exact`` estimator: every surviving (rollout, step, mode) entry's
 weighted disc mass, accumulated per (step, agent, rollout), in one fused loop (float64 throughout).
 
-Same formulas as the torch kernels of :mod:`.disc_mass` (Poisson series by Horner with the degree of
-the pair's bucket, Gauss–Hermite for sharp isotropic modes; for anisotropic ones the rules of
-:func:`.disc_mass.anisotropic_mass`, run vectorised in torch on the entries the kernel lists) and the same
-culling bound (:func:`.exact.cull_sigmas`), but no
-[pairs, K] temporaries: the rollouts of each step are sorted by x once per call (:func:`_sort_rows`), each (step, mode)
-pair visits only the rollouts whose x is within its reach (two binary searches), and an entry is
-evaluated only when its distance passes the bound. No allocation inside the loop.
+Same culling bound as the torch path (:func:`.exact.cull_sigmas`) and the same kernels in float64, with
+two differences where float64 allows more: the Poisson series serves every isotropic mode with
+y = r²/2s² ≤ :data:`.exact.COMPILED_SERIES_MAX_Y` (100; the torch path stops at 16 and uses Gauss–Hermite,
+whose erf calls cost ~20× a Horner term), each pair with its own degree for a truncation bound of
+:data:`.exact.COMPILED_SERIES_TOLERANCE` (1e-10), its coefficients scaled so that no factorial underflows;
+and e^{−μ} is computed by :func:`_exp_neg`, plain arithmetic that vectorises. Sharper modes use
+Gauss–Hermite; anisotropic ones the rules of :func:`.disc_mass.anisotropic_mass`, run vectorised in torch on
+the entries :func:`_list_anisotropic` lists.
 
-:func:`compile_kernel` returns the jitted function (``cache=True``, like :mod:`.monte_carlo_kernel`)
+No [pairs, K] temporaries: the rollouts of each step are sorted by x once per call (:func:`_sort_rows`),
+each (step, mode) pair visits only the rollouts whose x is within its reach (two binary searches), and
+an entry is evaluated only when its distance passes the bound; the per-agent sums and the survival
+product touch only the rollouts an agent reached, so the cost follows the surviving entries, not
+T · N_o · K. No allocation inside the loop.
+
+:func:`compile_kernel` returns the jitted functions (``cache=True``, like :mod:`.monte_carlo_kernel`)
 after a warm-up call on tiny inputs, so that compilation is paid at the estimator's construction.
 """
 
@@ -72,65 +79,135 @@ def _list_anisotropic(xs, order, ys, step, mx, my, reach, kind, radius, ex, ey, 
     return count
 
 
-def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, coef, var, radius, max_mu, h_node, h_weight,
-                h_count, weight, agent, a_mass, a_pair, a_col, n_a, acc, joint,
-                per_agent):  # pragma: no cover - compiled
-    """Per step: the isotropic pairs' surviving entries (series or Hermite) and the listed anisotropic
-    masses ``a_mass`` [n_a] added per (agent, rollout) into ``acc`` [N_o, K], then the joint CP
-    ``joint`` [T, K] = 1 − Π_o (1 − clamp(P^o)); ``per_agent`` [T, N_o, K] receives P^o when it has
-    T rows. Returns the isotropic entries evaluated.
+def _exp_neg(x):  # pragma: no cover - compiled (inlined)
+    """e^{−x} for 0 ≤ x ≤ 500 (:data:`.exact.COMPILED_MAX_MU`), as plain arithmetic that vectorises (libm's exp
+    does not, and cost a fifth of the loop): the Taylor polynomial of degree 12 at u = x / 2048 ≤ 0.25, squared
+    11 times. Relative error below 3e-13 on [0, 500] (truncation u¹³/13! · 2048, rounding ~2048 ulp)."""
+    u = -x * (1.0 / 2048.0)
+    p = 1.0 / 479001600.0
+    p = p * u + 1.0 / 39916800.0
+    p = p * u + 1.0 / 3628800.0
+    p = p * u + 1.0 / 362880.0
+    p = p * u + 1.0 / 40320.0
+    p = p * u + 1.0 / 5040.0
+    p = p * u + 1.0 / 720.0
+    p = p * u + 1.0 / 120.0
+    p = p * u + 1.0 / 24.0
+    p = p * u + 1.0 / 6.0
+    p = p * u + 0.5
+    p = p * u + 1.0
+    p = p * u + 1.0
+    for _ in range(11):
+        p = p * p
+    return p
 
-    ``coef`` [G, D + 1] holds P(n+1, y) / n! (plain Horner in μ: no division in the chain); ``degree``
-    the series degree or the Hermite table row; ``var`` the isotropic variance.
+
+#: The jitted, inlined :func:`_exp_neg` that :func:`_accumulate` calls.
+_EXP_NEG = numba.njit(inline="always", cache=True)(_exp_neg)
+
+
+def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, coef, var, inv_y, radius, max_mu,
+                h_node, h_weight, h_count, weight, agent, a_mass, a_pair, a_col, n_a, joint,
+                per_agent):  # pragma: no cover - compiled
+    """Per step: every pair's surviving entries (isotropic: the series or Hermite, evaluated here; anisotropic:
+    the listed masses ``a_mass`` [n_a]) summed per rollout into the agent's P^o, and each agent folded into
+    the survival Π_o (1 − clamp(P^o)) of the rollouts it touched once its last pair is done (the pairs of
+    one agent are contiguous within a step); then ``joint`` [T, K] = 1 − survival. ``per_agent``
+    [T, N_o, K] (zeros) receives P^o when it has T rows. Returns the isotropic entries evaluated.
+
+    Work is proportional to the surviving entries, not to T · N_o · K: the touched rollouts of the current
+    agent are listed (``cols``, stamped in ``mark``) and only they are folded and reset. The candidate
+    list is branch-free (every rollout in the x window is written, the count advances when within reach).
+
+    Series pairs: ``coef[offset[g] + n]`` = P(n+1, y) yⁿ / n!, a polynomial in ν = μ / y = d² / r² (no
+    factorial underflows at high degree), times e^{−μ}, μ = d² / 2 s² clamped at ``max_mu``.
     """
     count = 0
     sqrt2 = math.sqrt(2.0)
     n_steps, k_total = joint.shape
-    n_agents = acc.shape[0]
+    keep_agents = per_agent.shape[0] == n_steps
     buf_mu = np.empty(k_total)
+    buf_nu = np.empty(k_total)
     buf_acc = np.empty(k_total)
     buf_col = np.empty(k_total, dtype=np.int64)
+    row = np.zeros(k_total)
+    mark = np.full(k_total, -1, dtype=np.int64)
+    cols = np.empty(k_total, dtype=np.int64)
+    survival = np.empty(k_total)
+    stamp = 0
+    n_cols = 0
     g = 0
     a = 0
     n_pairs = step.shape[0]
     for t in range(n_steps):
-        acc[:, :] = 0.0
-        while g < n_pairs and step[g] == t:
+        for k in range(k_total):
+            survival[k] = 1.0
+        xrow = xs[t]
+        yrow = ys[t]
+        orow = order[t]
+        current = -1
+        while True:
+            last = g >= n_pairs or step[g] != t
+            if last or agent[g] != current:
+                for e in range(n_cols):  # fold the finished agent into the survival of its rollouts
+                    c = cols[e]
+                    v = row[c]
+                    if keep_agents:
+                        per_agent[t, current, c] = v
+                    v = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+                    survival[c] *= 1.0 - v
+                    row[c] = 0.0
+                n_cols = 0
+                stamp += 1
+                if last:
+                    break
+                current = agent[g]
             kd = kind[g]
+            w = weight[g]
             if kd == ANISOTROPIC:
+                while a < n_a and a_pair[a] == g:
+                    c = a_col[a]
+                    if mark[c] != stamp:
+                        mark[c] = stamp
+                        cols[n_cols] = c
+                        n_cols += 1
+                    row[c] += w * a_mass[a]
+                    a += 1
                 g += 1
                 continue
             big = reach[g]
             big2 = big * big
             cx, cy = mx[g], my[g]
-            row = xs[t]
             n_buf = 0
-            for j in range(np.searchsorted(row, cx - big), np.searchsorted(row, cx + big)):
-                ox = row[j] - cx
-                oy = ys[t, j] - cy
+            for j in range(np.searchsorted(xrow, cx - big), np.searchsorted(xrow, cx + big)):
+                ox = xrow[j] - cx
+                oy = yrow[j] - cy
                 d2 = ox * ox + oy * oy
-                if d2 < big2:
-                    buf_mu[n_buf] = d2
-                    buf_col[n_buf] = order[t, j]
-                    n_buf += 1
+                buf_mu[n_buf] = d2
+                buf_col[n_buf] = orow[j]
+                n_buf += 1 if d2 < big2 else 0
             count += n_buf
-            w = weight[g]
-            o = agent[g]
+            if n_buf == 0:
+                g += 1
+                continue
             if kd == SERIES:
-                # Horner over the buffer term by term: independent chains (vectorised, no latency chain).
                 scale = 0.5 / var[g]
+                to_nu = inv_y[g]
+                base = offset[g]
                 n = degree[g]
-                top = coef[g, n]
+                top = coef[base + n]
                 for e in range(n_buf):
                     mu = buf_mu[e] * scale
-                    buf_mu[e] = mu if mu < max_mu else max_mu
+                    mu = mu if mu < max_mu else max_mu
+                    buf_mu[e] = mu
+                    buf_nu[e] = mu * to_nu
                     buf_acc[e] = top
                 for m in range(n - 1, -1, -1):
-                    c = coef[g, m]
+                    cf = coef[base + m]
                     for e in range(n_buf):
-                        buf_acc[e] = buf_acc[e] * buf_mu[e] + c
+                        buf_acc[e] = buf_acc[e] * buf_nu[e] + cf
                 for e in range(n_buf):
-                    acc[o, buf_col[e]] += w * buf_acc[e] * math.exp(-buf_mu[e])
+                    buf_acc[e] *= w * _EXP_NEG(buf_mu[e])
             else:
                 r = radius[g]
                 s = math.sqrt(var[g])
@@ -144,42 +221,63 @@ def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, coef, var, rad
                         rest = r * r - v * v
                         chord = math.sqrt(rest if rest > 0.0 else 0.0) * inv
                         total += 0.5 * h_weight[h, i] * (math.erf(chord - scaled) + math.erf(chord + scaled))
-                    acc[o, buf_col[e]] += w * total
+                    buf_acc[e] = w * total
+            for e in range(n_buf):
+                c = buf_col[e]
+                if mark[c] != stamp:
+                    mark[c] = stamp
+                    cols[n_cols] = c
+                    n_cols += 1
+                row[c] += buf_acc[e]
             g += 1
-        while a < n_a and step[a_pair[a]] == t:
-            p = a_pair[a]
-            acc[agent[p], a_col[a]] += weight[p] * a_mass[a]
-            a += 1
         for k in range(k_total):
-            survival = 1.0
-            for o in range(n_agents):
-                v = acc[o, k]
-                v = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
-                survival *= 1.0 - v
-            v = 1.0 - survival
+            v = 1.0 - survival[k]
             joint[t, k] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
-        if per_agent.shape[0] == n_steps:
-            per_agent[t] = acc
     return count
 
 
-def _series_table(y, degree, kind, inv_factorials, coef):  # pragma: no cover - compiled
-    """``coef[g, n]`` = P(n+1, y_g) / n! = Pr(Pois(y_g) ≥ n+1) / n! for n = 0 .. ``degree[g]`` of every series
-    pair g (the coefficients of :func:`_accumulate`'s Horner chain; the Poisson pmf by its recursion
-    p_m = p_{m−1} y / m, the same values as :func:`.disc_mass.series_coefficients` to ~1e-15)."""
-    for g in range(y.shape[0]):
+def _series_table(y, kind, tolerance, max_degree, degree, offset):  # pragma: no cover - compiled
+    """The series coefficients of every SERIES pair g: ``degree[g]`` the smallest N ≤ ``max_degree`` with
+    Pr(Pois(y_g) ≥ N + 2) < ``tolerance`` (the truncation bound), ``offset[g]`` its start in the returned flat
+    array, which holds P(n+1, y_g) yⁿ / n! = Pr(Pois(y_g) ≥ n+1) yⁿ / n! for n = 0 .. N (the Poisson pmf by
+    its recursion p_m = p_{m−1} y / m; yⁿ / n! likewise). Other pairs get degree 0 and no coefficients."""
+    n_pairs = y.shape[0]
+    total = 0
+    for g in range(n_pairs):
+        offset[g] = total
+        if kind[g] != SERIES:
+            degree[g] = 0
+            continue
+        value = y[g]
+        pmf = math.exp(-value)
+        cdf = pmf
+        n = 0
+        # tail after n terms is Pr(Pois ≥ n + 2) = 1 − cdf(n + 1)
+        pmf_next = pmf * value
+        while n < max_degree and 1.0 - (cdf + pmf_next) >= tolerance:
+            n += 1
+            cdf += pmf_next
+            pmf_next *= value / (n + 1)
+        degree[g] = n
+        total += n + 1
+    coef = np.zeros(total)
+    for g in range(n_pairs):
         if kind[g] != SERIES:
             continue
         value = y[g]
         pmf = math.exp(-value)
         cdf = pmf
+        power = 1.0
+        base = offset[g]
         tail = 1.0 - cdf
-        coef[g, 0] = (tail if tail > 0.0 else 0.0) * inv_factorials[0]
+        coef[base] = tail if tail > 0.0 else 0.0
         for m in range(1, degree[g] + 1):
             pmf *= value / m
             cdf += pmf
+            power *= value / m
             tail = 1.0 - cdf
-            coef[g, m] = (tail if tail > 0.0 else 0.0) * inv_factorials[m]
+            coef[base + m] = (tail if tail > 0.0 else 0.0) * power
+    return coef
 
 
 def _sort_rows(qx, qy, order, xs, ys):  # pragma: no cover - compiled
@@ -233,27 +331,23 @@ def _warm_up(kernels: Kernels) -> None:
     listing, accumulate, series, sort_rows = kernels
     grid = np.array([[0.3, 0.1, 0.2], [0.1, 0.3, 0.2]])
     sort_rows(grid, grid.copy(), np.zeros((2, 3), dtype=np.int64), np.zeros((2, 3)), np.zeros((2, 3)))
-    series(np.full(3, 0.5), np.array([2, 0, 0], dtype=np.int64), np.array([SERIES, HERMITE, ANISOTROPIC],
-                                                                           dtype=np.int64),
-           np.ones(3), np.zeros((3, 3)))
+    kind = np.array([SERIES, HERMITE, ANISOTROPIC], dtype=np.int64)
+    g = 3
+    degree, offset = np.zeros(g, dtype=np.int64), np.zeros(g, dtype=np.int64)
+    coef = series(np.full(g, 0.5), kind, 1e-10, 8, degree, offset)
+    degree[1] = 0  # the Hermite row
     xs = np.zeros((1, 1))
     order = np.zeros((1, 1), dtype=np.int64)
-    g = 3
     f = np.full(g, 0.1)
     i = np.zeros(g, dtype=np.int64)
-    kind = np.array([SERIES, HERMITE, ANISOTROPIC], dtype=np.int64)
     buf = np.zeros(g)
     n_a = listing(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, np.full(g, 0.5), np.ones(g),
                   np.zeros(g), f.copy(), f.copy(), 6.0, buf, buf.copy(), i.copy(), i.copy())
     nodes = np.zeros((1, 4))
-    accumulate(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, np.array([2, 0, 0], dtype=np.int64),
-               np.full((g, 3), 0.5), f.copy(), np.full(g, 0.5), 85.0, nodes, nodes.copy(),
-               np.array([4], dtype=np.int64), np.ones(g), i.copy(), buf.copy(), i.copy(), i.copy(), n_a,
-               np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1, 1)))
-    accumulate(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, np.array([2, 0, 0], dtype=np.int64),
-               np.full((g, 3), 0.5), f.copy(), np.full(g, 0.5), 85.0, nodes, nodes.copy(),
-               np.array([4], dtype=np.int64), np.ones(g), i.copy(), buf.copy(), i.copy(), i.copy(), n_a,
-               np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((0, 0, 0)))
+    for per_agent in (np.zeros((1, 1, 1)), np.zeros((0, 0, 0))):
+        accumulate(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, degree, offset, coef, f.copy(),
+                   np.full(g, 2.0), np.full(g, 0.5), 500.0, nodes, nodes.copy(), np.array([4], dtype=np.int64),
+                   np.ones(g), i.copy(), buf.copy(), i.copy(), i.copy(), n_a, np.zeros((1, 1)), per_agent)
 
 
 def compile_kernel() -> Kernels:
