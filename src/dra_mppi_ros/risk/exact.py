@@ -231,7 +231,7 @@ class ExactEstimator(RiskEstimator):
                                        for a, b in zip(cached[0], key))
                 and torch.equal(cached[1], inputs.radius) and torch.equal(cached[2], inputs.agent)):
             return cached[3]
-        steps, n_q, n_o = inputs.horizon, inputs.num_modes, inputs.num_agents
+        steps, n_o = inputs.horizon, inputs.num_agents
         sigmas = cull_sigmas(n_o) if self.kernel_sigmas is None else self.kernel_sigmas
         agent_of = inputs.agent.numpy()
         # The kernel folds an agent when its last pair of a step is done: its modes must be contiguous.
@@ -269,8 +269,7 @@ class ExactEstimator(RiskEstimator):
         table = {
             "r": r, "var": var, "inv_y": 1.0 / y, "reach": reach, "major_std": major_std, "minor_std": minor_std,
             "ex": -np.sin(angle), "ey": np.cos(angle), "kind": kind, "degree": degree, "offset": offset,
-            "coef": coef, "perm": perm,
-            "step": np.repeat(np.arange(steps, dtype=np.int64), n_q),
+            "coef": coef, "perm": perm, "anisotropic": int((kind == _KERNEL_ANISOTROPIC).sum()),
             "weight": np.tile(inputs.weights[pick].detach().to(torch.float64).numpy(), steps),
             "agent": np.tile(agent_of if perm is None else agent_of[perm], steps),
         }
@@ -280,45 +279,42 @@ class ExactEstimator(RiskEstimator):
     def _kernel_path(self, inputs: MixtureInputs, per_agent: bool) -> torch.Tensor:
         """The compiled path (:mod:`.exact_kernel`, float64 inside): the joint CP [K, T] or, with
         ``per_agent``, P^o laid out [T, N_o, K]."""
-        listing, accumulate = self._kernel.list_anisotropic, self._kernel.accumulate
+        kernel = self._kernel
         k, steps, n_q, n_o = inputs.num_rollouts, inputs.horizon, inputs.num_modes, inputs.num_agents
         sigmas = cull_sigmas(n_o) if self.kernel_sigmas is None else self.kernel_sigmas
         pairs = self._pair_table(inputs)
-        q64 = inputs.positions.detach().to(torch.float64).numpy()
-        qx = np.ascontiguousarray(q64[:, :, 0].T)  # [T, K]
-        qy = np.ascontiguousarray(q64[:, :, 1].T)
-        # Pairs g = t * Q + i (step t, active mode i), step-major.
+        q64 = np.ascontiguousarray(inputs.positions.detach().to(torch.float64).numpy())  # [K, T, 2]
         means = inputs.means if pairs["perm"] is None else inputs.means[torch.from_numpy(pairs["perm"])]
-        mu = means.detach().to(torch.float64).numpy().transpose(1, 0, 2).reshape(-1, 2)
-        step, reach = pairs["step"], pairs["reach"]
-        # (step, mode) pairs that no rollout of their step can reach: the mean is r + k σ_major or more from
-        # the rollouts' bounding box, hence from every disc (see cull_sigmas).
-        low = np.stack((qx.min(axis=1), qy.min(axis=1)), axis=1)[step]
-        high = np.stack((qx.max(axis=1), qy.max(axis=1)), axis=1)[step]
-        gap = np.maximum(np.maximum(low - mu, mu - high), 0.0)
-        near = np.flatnonzero((gap * gap).sum(axis=1) < reach * reach)
-        stats = {"candidates": k * steps * n_q, "pairs_near": int(near.size), "evaluated": 0}
+        mu = np.ascontiguousarray(means.detach().to(torch.float64).numpy())  # [Q, T, 2]; pair g = t * Q + i
+        bins = max(16, min(k, 1024))
+        order = np.empty((steps, k), dtype=np.int64)
+        xs, ys = np.empty((steps, k)), np.empty((steps, k))
+        starts = np.empty((steps, bins + 1), dtype=np.int64)
+        low, scale, box = np.empty(steps), np.empty(steps), np.empty((steps, 4))
         joint = np.zeros((steps, k))
         agents_out = np.zeros((steps, n_o, k)) if per_agent else np.zeros((0, 0, 0))
-        if near.size:
-            mu, step, reach = mu[near], step[near], reach[near]
-            r, var, inv_y, kind, degree, offset, weight, agent = (pairs[name][near] for name in (
-                "r", "var", "inv_y", "kind", "degree", "offset", "weight", "agent"))
-            ex, ey, minor_std, major_std = (pairs[name][near] for name in ("ex", "ey", "minor_std", "major_std"))
-            order = np.empty((steps, k), dtype=np.int64)
-            xs, ys = np.empty((steps, k)), np.empty((steps, k))
-            self._kernel.sort_rows(qx, qy, order, xs, ys)
-            mx, my = np.ascontiguousarray(mu[:, 0]), np.ascontiguousarray(mu[:, 1])
-            aniso = kind == _KERNEL_ANISOTROPIC
-            capacity = int(aniso.sum()) * k
+        n_near = 0
+        n_iso = n_a = 0
+        if k and steps and n_q:
+            kernel.bin_rows(q64, order, xs, ys, starts, low, scale, box)
+            # (step, mode) pairs that no rollout of their step can reach: the mean is r + k σ_major or more from
+            # the rollouts' bounding box, hence from every disc (see cull_sigmas).
+            near = np.empty(steps * n_q, dtype=np.int64)
+            n_near = kernel.near_pairs(box, mu, pairs["reach"], near)
+        if n_near:
+            kind, r = pairs["kind"], pairs["r"]
+            capacity = pairs["anisotropic"] * k
             a_m1, a_m2 = np.empty(capacity), np.empty(capacity)
             a_pair, a_col = np.empty(capacity, dtype=np.int64), np.empty(capacity, dtype=np.int64)
-            n_a = listing(xs, order, ys, step, mx, my, reach, kind, r, ex, ey, minor_std, major_std, float(sigmas),
-                          a_m1, a_m2, a_pair, a_col) if capacity else 0
+            if capacity:
+                n_a = kernel.list_anisotropic(xs, order, ys, starts, low, scale, near, n_near, mu, pairs["reach"],
+                                              kind, r, pairs["ex"], pairs["ey"], pairs["minor_std"],
+                                              pairs["major_std"], float(sigmas), a_m1, a_m2, a_pair, a_col)
             a_mass = np.zeros(n_a)
             if n_a:
                 dtype = self.dtype
-                std1, std2 = torch.from_numpy(minor_std).to(dtype), torch.from_numpy(major_std).to(dtype)
+                std1 = torch.from_numpy(pairs["minor_std"]).to(dtype)
+                std2 = torch.from_numpy(pairs["major_std"]).to(dtype)
                 r_t = torch.from_numpy(r).to(dtype)
                 chunk = max(self.chunk, KERNEL_CHUNK)
                 for start in range(0, n_a, chunk):
@@ -329,11 +325,11 @@ class ExactEstimator(RiskEstimator):
                                                       std1[pair], std2[pair], r_t[pair])
                     a_mass[start:stop] = mass.to(torch.float64).numpy()
             h_node, h_weight, h_count = _tables()
-            n_iso = accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, pairs["coef"], var, inv_y, r,
-                               COMPILED_MAX_MU, h_node, h_weight, h_count, weight, agent, a_mass, a_pair, a_col,
-                               n_a, joint, agents_out)
-            stats["evaluated"] = int(n_iso) + int(n_a)
-        self.stats = stats
+            n_iso = kernel.accumulate(xs, order, ys, starts, low, scale, near, n_near, mu, pairs["reach"], kind,
+                                      pairs["degree"], pairs["offset"], pairs["coef"], pairs["var"], pairs["inv_y"],
+                                      r, COMPILED_MAX_MU, h_node, h_weight, h_count, pairs["weight"],
+                                      pairs["agent"], a_mass, a_pair, a_col, n_a, joint, agents_out)
+        self.stats = {"candidates": k * steps * n_q, "pairs_near": int(n_near), "evaluated": int(n_iso) + int(n_a)}
         if per_agent:
             return torch.from_numpy(agents_out).to(self.dtype)
         return torch.from_numpy(np.ascontiguousarray(joint.T)).to(self.dtype)

@@ -10,9 +10,10 @@ and e^{−μ} is computed by :func:`_exp_neg`, plain arithmetic that vectorises.
 Gauss–Hermite; anisotropic ones the rules of :func:`.disc_mass.anisotropic_mass`, run vectorised in torch on
 the entries :func:`_list_anisotropic` lists.
 
-No [pairs, K] temporaries: the rollouts of each step are sorted by x once per call (:func:`_sort_rows`),
-each (step, mode) pair visits only the rollouts whose x is within its reach (two binary searches), and
-an entry is evaluated only when its distance passes the bound; the per-agent sums and the survival
+No [pairs, K] temporaries: the rollouts of each step are binned by x once per call (:func:`_bin_rows`, a
+counting sort), each (step, mode) pair within reach of the step's bounding box (:func:`_near_pairs`) visits
+only the bins its reach overlaps (:func:`_window`), and an entry is evaluated only when its distance passes
+the bound; the per-agent sums and the survival
 product touch only the rollouts an agent reached, so the cost follows the surviving entries, not
 T · N_o · K. No allocation inside the loop.
 
@@ -35,34 +36,122 @@ HERMITE = 1
 ANISOTROPIC = 2
 
 
-def _list_anisotropic(xs, order, ys, step, mx, my, reach, kind, radius, ex, ey, s1, s2, sigmas, a_m1, a_m2,
-                      a_pair, a_col):  # pragma: no cover - compiled
-    """List the surviving entries of the anisotropic pairs: offsets ``a_m1``, ``a_m2`` of the mean from the
-    disc on the minor / major axis, pair, rollout (in pair order); returns their number.
+def _window(starts, low, scale, x0, x1):  # pragma: no cover - compiled (inlined)
+    """Slots [j0, j1) of one step's binned rollouts (:func:`_bin_rows`) that hold every rollout with x0 ≤ x ≤ x1
+    (whole bins: a superset, the distance test follows). The bin of x is ⌊(x − low) · scale⌋, monotone in x in
+    floating point too, so no rollout in range is missed."""
+    nb = starts.shape[0] - 1
+    if scale == 0.0:  # every rollout of the step has x = low
+        if x0 <= low <= x1:
+            return starts[0], starts[nb]
+        return 0, 0
+    f0 = (x0 - low) * scale
+    f1 = (x1 - low) * scale
+    if f1 < 0.0 or f0 > nb:
+        return 0, 0
+    b0 = int(f0) if f0 > 0.0 else 0
+    b1 = int(f1) if f1 < nb else nb - 1
+    if b0 > nb - 1:
+        b0 = nb - 1
+    return starts[b0], starts[b1 + 1]
 
-    ``xs`` [T, K] rollout x sorted per step, ``order`` [T, K] the rollout of each sorted slot, ``ys``
-    [T, K] rollout y in the same (sorted) order; per pair g (sorted by step): ``step``, mean ``mx, my``, ``reach`` =
-    r + k σ_major, ``kind``, ``radius``, minor axis ``ex, ey`` and stds ``s1, s2``.
-    """
+
+_WINDOW = numba.njit(inline="always", cache=True)(_window)
+
+
+def _bin_rows(q, order, xs, ys, starts, low, scale, box):  # pragma: no cover - compiled
+    """Per step t of the rollouts ``q`` [K, T, 2]: the bounding box ``box[t]`` = (x_min, x_max, y_min, y_max), and
+    the rollouts in ``B`` = ``starts.shape[1] − 1`` bins of x over [x_min, x_max] by a counting sort (stable in
+    the rollout index, O(K + B)): ``order[t]`` the rollout of each slot, ``xs[t]`` / ``ys[t]`` its x / y,
+    ``starts[t, b]`` the first slot of bin b (``starts[t, B]`` = K), bin = ⌊(x − ``low[t]``) · ``scale[t]``⌋."""
+    k_total, n_steps = q.shape[0], q.shape[1]
+    nb = starts.shape[1] - 1
+    counts = np.empty(nb, dtype=np.int64)
+    bins = np.empty(k_total, dtype=np.int64)
+    for t in range(n_steps):
+        x_min = x_max = q[0, t, 0]
+        y_min = y_max = q[0, t, 1]
+        for k in range(1, k_total):
+            x, y = q[k, t, 0], q[k, t, 1]
+            x_min = x if x < x_min else x_min
+            x_max = x if x > x_max else x_max
+            y_min = y if y < y_min else y_min
+            y_max = y if y > y_max else y_max
+        box[t, 0], box[t, 1], box[t, 2], box[t, 3] = x_min, x_max, y_min, y_max
+        width = x_max - x_min
+        sc = nb / width if width > 0.0 else 0.0
+        low[t], scale[t] = x_min, sc
+        for b in range(nb):
+            counts[b] = 0
+        for k in range(k_total):
+            b = int((q[k, t, 0] - x_min) * sc)
+            b = b if b < nb else nb - 1
+            bins[k] = b
+            counts[b] += 1
+        total = 0
+        for b in range(nb):
+            starts[t, b] = total
+            total += counts[b]
+            counts[b] = starts[t, b]
+        starts[t, nb] = total
+        for k in range(k_total):
+            j = counts[bins[k]]
+            counts[bins[k]] += 1
+            order[t, j] = k
+            xs[t, j] = q[k, t, 0]
+            ys[t, j] = q[k, t, 1]
+
+
+def _near_pairs(box, means, reach, near):  # pragma: no cover - compiled
+    """The (step, mode) pairs g = t · Q + i whose mean ``means[i, t]`` ([Q, T, 2]) is within ``reach[g]`` of step t's
+    bounding box ``box[t]`` (the others reach no rollout: see :func:`.exact.cull_sigmas`), in g order, into
+    ``near``; returns their number."""
+    n_q, n_steps = means.shape[0], means.shape[1]
     count = 0
-    for g in range(step.shape[0]):
+    for t in range(n_steps):
+        for i in range(n_q):
+            g = t * n_q + i
+            mx, my = means[i, t, 0], means[i, t, 1]
+            gx = box[t, 0] - mx
+            gx = mx - box[t, 1] if mx - box[t, 1] > gx else gx
+            gx = gx if gx > 0.0 else 0.0
+            gy = box[t, 2] - my
+            gy = my - box[t, 3] if my - box[t, 3] > gy else gy
+            gy = gy if gy > 0.0 else 0.0
+            if gx * gx + gy * gy < reach[g] * reach[g]:
+                near[count] = g
+                count += 1
+    return count
+
+
+def _list_anisotropic(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, radius, ex, ey, s1, s2,
+                      sigmas, a_m1, a_m2, a_pair, a_col):  # pragma: no cover - compiled
+    """List the surviving entries of the anisotropic pairs among ``near[:n_near]``: offsets ``a_m1``, ``a_m2`` of
+    the mean from the disc on the minor / major axis, pair, rollout (in pair order); returns their number.
+
+    Rollouts binned per step as :func:`_bin_rows` leaves them; per pair g = t · Q + i: mean ``means[i, t]``,
+    ``reach`` = r + k σ_major, ``kind``, ``radius``, minor axis ``ex, ey`` and stds ``s1, s2``.
+    """
+    n_q = means.shape[0]
+    count = 0
+    for p in range(n_near):
+        g = near[p]
         if kind[g] != ANISOTROPIC:
             continue
-        t = step[g]
+        t, i = g // n_q, g % n_q
         big = reach[g]
         big2 = big * big
-        cx, cy = mx[g], my[g]
-        row = xs[t]
+        cx, cy = means[i, t, 0], means[i, t, 1]
         r = radius[g]
         a1, a2 = s1[g], s2[g]
         lim1, lim2 = r + sigmas * a1, r + sigmas * a2
-        for j in range(np.searchsorted(row, cx - big), np.searchsorted(row, cx + big)):
-            ox = row[j] - cx
+        j0, j1 = _WINDOW(starts[t], low[t], scale[t], cx - big, cx + big)
+        for j in range(j0, j1):
+            ox = xs[t, j] - cx
             oy = ys[t, j] - cy
             d2 = ox * ox + oy * oy
             if d2 >= big2:
                 continue
-            k = order[t, j]
             m1 = -(ox * ex[g] + oy * ey[g])
             m2 = -(oy * ex[g] - ox * ey[g])
             if abs(m1) >= lim1 or abs(m2) >= lim2:
@@ -74,7 +163,7 @@ def _list_anisotropic(xs, order, ys, step, mx, my, reach, kind, radius, ex, ey, 
             a_m1[count] = m1
             a_m2[count] = m2
             a_pair[count] = g
-            a_col[count] = k
+            a_col[count] = order[t, j]
             count += 1
     return count
 
@@ -106,13 +195,14 @@ def _exp_neg(x):  # pragma: no cover - compiled (inlined)
 _EXP_NEG = numba.njit(inline="always", cache=True)(_exp_neg)
 
 
-def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, coef, var, inv_y, radius, max_mu,
-                h_node, h_weight, h_count, weight, agent, a_mass, a_pair, a_col, n_a, joint,
+def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, degree, offset, coef, var,
+                inv_y, radius, max_mu, h_node, h_weight, h_count, weight, agent, a_mass, a_pair, a_col, n_a, joint,
                 per_agent):  # pragma: no cover - compiled
-    """Per step: every pair's surviving entries (isotropic: the series or Hermite, evaluated here; anisotropic:
-    the listed masses ``a_mass`` [n_a]) summed per rollout into the agent's P^o, and each agent folded into
-    the survival Π_o (1 − clamp(P^o)) of the rollouts it touched once its last pair is done (the pairs of
-    one agent are contiguous within a step); then ``joint`` [T, K] = 1 − survival. ``per_agent``
+    """Per step, over the pairs ``near[:n_near]`` (g = t · Q + i, in g order, mean ``means[i, t]``; rollouts binned
+    as :func:`_bin_rows` leaves them): every pair's surviving entries (isotropic: the series or Hermite,
+    evaluated here; anisotropic: the listed masses ``a_mass`` [n_a]) summed per rollout into the agent's P^o, and
+    each agent folded into the survival Π_o (1 − clamp(P^o)) of the rollouts it touched once its last pair is done
+    (the pairs of one agent are contiguous within a step); then ``joint`` [T, K] = 1 − survival. ``per_agent``
     [T, N_o, K] (zeros) receives P^o when it has T rows. Returns the isotropic entries evaluated.
 
     Work is proportional to the surviving entries, not to T · N_o · K: the touched rollouts of the current
@@ -136,9 +226,9 @@ def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, coef, 
     survival = np.empty(k_total)
     stamp = 0
     n_cols = 0
-    g = 0
+    n_q = means.shape[0]
+    p = 0
     a = 0
-    n_pairs = step.shape[0]
     for t in range(n_steps):
         for k in range(k_total):
             survival[k] = 1.0
@@ -147,7 +237,8 @@ def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, coef, 
         orow = order[t]
         current = -1
         while True:
-            last = g >= n_pairs or step[g] != t
+            last = p >= n_near or near[p] // n_q != t
+            g = -1 if last else near[p]
             if last or agent[g] != current:
                 for e in range(n_cols):  # fold the finished agent into the survival of its rollouts
                     c = cols[e]
@@ -173,13 +264,15 @@ def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, coef, 
                         n_cols += 1
                     row[c] += w * a_mass[a]
                     a += 1
-                g += 1
+                p += 1
                 continue
             big = reach[g]
             big2 = big * big
-            cx, cy = mx[g], my[g]
+            i = g % n_q
+            cx, cy = means[i, t, 0], means[i, t, 1]
             n_buf = 0
-            for j in range(np.searchsorted(xrow, cx - big), np.searchsorted(xrow, cx + big)):
+            j0, j1 = _WINDOW(starts[t], low[t], scale[t], cx - big, cx + big)
+            for j in range(j0, j1):
                 ox = xrow[j] - cx
                 oy = yrow[j] - cy
                 d2 = ox * ox + oy * oy
@@ -188,16 +281,16 @@ def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, coef, 
                 n_buf += 1 if d2 < big2 else 0
             count += n_buf
             if n_buf == 0:
-                g += 1
+                p += 1
                 continue
             if kd == SERIES:
-                scale = 0.5 / var[g]
+                to_mu = 0.5 / var[g]
                 to_nu = inv_y[g]
                 base = offset[g]
                 n = degree[g]
                 top = coef[base + n]
                 for e in range(n_buf):
-                    mu = buf_mu[e] * scale
+                    mu = buf_mu[e] * to_mu
                     mu = mu if mu < max_mu else max_mu
                     buf_mu[e] = mu
                     buf_nu[e] = mu * to_nu
@@ -216,11 +309,11 @@ def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, coef, 
                 for e in range(n_buf):
                     scaled = math.sqrt(buf_mu[e]) * inv
                     total = 0.0
-                    for i in range(h_count[h]):
-                        v = sqrt2 * h_node[h, i] * s
+                    for node in range(h_count[h]):
+                        v = sqrt2 * h_node[h, node] * s
                         rest = r * r - v * v
                         chord = math.sqrt(rest if rest > 0.0 else 0.0) * inv
-                        total += 0.5 * h_weight[h, i] * (math.erf(chord - scaled) + math.erf(chord + scaled))
+                        total += 0.5 * h_weight[h, node] * (math.erf(chord - scaled) + math.erf(chord + scaled))
                     buf_acc[e] = w * total
             for e in range(n_buf):
                 c = buf_col[e]
@@ -229,7 +322,7 @@ def _accumulate(xs, order, ys, step, mx, my, reach, kind, degree, offset, coef, 
                     cols[n_cols] = c
                     n_cols += 1
                 row[c] += buf_acc[e]
-            g += 1
+            p += 1
         for k in range(k_total):
             v = 1.0 - survival[k]
             joint[t, k] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
@@ -280,42 +373,14 @@ def _series_table(y, kind, tolerance, max_degree, degree, offset):  # pragma: no
     return coef
 
 
-def _sort_rows(qx, qy, order, xs, ys):  # pragma: no cover - compiled
-    """Each step's rollouts sorted by x: ``order`` [T, K] the rollout of each sorted slot, ``xs`` / ``ys`` [T, K]
-    their x / y in that order. Step 0 by a full argsort, each later step by insertion sort from the previous
-    step's order (rollouts move little per step, so that is nearly linear in K)."""
-    n_steps, k_total = qx.shape
-    if n_steps == 0:
-        return
-    first = np.argsort(qx[0])
-    for j in range(k_total):
-        order[0, j] = first[j]
-    for t in range(1, n_steps):
-        for j in range(k_total):
-            order[t, j] = order[t - 1, j]
-        row = qx[t]
-        for j in range(1, k_total):
-            k = order[t, j]
-            x = row[k]
-            i = j - 1
-            while i >= 0 and row[order[t, i]] > x:
-                order[t, i + 1] = order[t, i]
-                i -= 1
-            order[t, i + 1] = k
-    for t in range(n_steps):
-        for j in range(k_total):
-            k = order[t, j]
-            xs[t, j] = qx[t, k]
-            ys[t, j] = qy[t, k]
-
-
 class Kernels(NamedTuple):
     """The jitted functions of this module, by name."""
 
+    bin_rows: Callable[..., None]
+    near_pairs: Callable[..., int]
     list_anisotropic: Callable[..., int]
     accumulate: Callable[..., int]
-    series_table: Callable[..., None]
-    sort_rows: Callable[..., None]
+    series_table: Callable[..., np.ndarray]
 
 
 _KERNELS: Optional[Kernels] = None
@@ -323,35 +388,44 @@ _KERNELS: Optional[Kernels] = None
 
 def _jit(cache: bool) -> Kernels:
     jit = numba.njit(cache=cache, nogil=True, fastmath=False)
-    return Kernels(jit(_list_anisotropic), jit(_accumulate), jit(_series_table), jit(_sort_rows))
+    return Kernels(jit(_bin_rows), jit(_near_pairs), jit(_list_anisotropic), jit(_accumulate), jit(_series_table))
 
 
 def _warm_up(kernels: Kernels) -> None:
     """One call of each on tiny inputs of the production types, every kind once (compiles, or loads the cache)."""
-    listing, accumulate, series, sort_rows = kernels
-    grid = np.array([[0.3, 0.1, 0.2], [0.1, 0.3, 0.2]])
-    sort_rows(grid, grid.copy(), np.zeros((2, 3), dtype=np.int64), np.zeros((2, 3)), np.zeros((2, 3)))
+    k_total, n_steps, n_q, bins = 3, 1, 3, 4
+    q = np.array([[[0.3, 0.1]], [[0.1, 0.3]], [[0.2, 0.2]]])
+    order = np.zeros((n_steps, k_total), dtype=np.int64)
+    xs, ys = np.zeros((n_steps, k_total)), np.zeros((n_steps, k_total))
+    starts = np.zeros((n_steps, bins + 1), dtype=np.int64)
+    low, scale, box = np.zeros(n_steps), np.zeros(n_steps), np.zeros((n_steps, 4))
+    kernels.bin_rows(q, order, xs, ys, starts, low, scale, box)
+    means = np.full((n_q, n_steps, 2), 0.2)
+    reach = np.full(n_q, 2.0)
+    near = np.zeros(n_q, dtype=np.int64)
+    n_near = kernels.near_pairs(box, means, reach, near)
     kind = np.array([SERIES, HERMITE, ANISOTROPIC], dtype=np.int64)
-    g = 3
-    degree, offset = np.zeros(g, dtype=np.int64), np.zeros(g, dtype=np.int64)
-    coef = series(np.full(g, 0.5), kind, 1e-10, 8, degree, offset)
+    degree, offset = np.zeros(n_q, dtype=np.int64), np.zeros(n_q, dtype=np.int64)
+    coef = kernels.series_table(np.full(n_q, 0.5), kind, 1e-10, 8, degree, offset)
     degree[1] = 0  # the Hermite row
-    xs = np.zeros((1, 1))
-    order = np.zeros((1, 1), dtype=np.int64)
-    f = np.full(g, 0.1)
-    i = np.zeros(g, dtype=np.int64)
-    buf = np.zeros(g)
-    n_a = listing(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, np.full(g, 0.5), np.ones(g),
-                  np.zeros(g), f.copy(), f.copy(), 6.0, buf, buf.copy(), i.copy(), i.copy())
+    f = np.full(n_q, 0.1)
+    idx = np.zeros(n_q, dtype=np.int64)
+    capacity = n_q * k_total
+    a_m1, a_m2 = np.zeros(capacity), np.zeros(capacity)
+    a_pair, a_col = np.zeros(capacity, dtype=np.int64), np.zeros(capacity, dtype=np.int64)
+    n_a = kernels.list_anisotropic(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind,
+                                   np.full(n_q, 0.5), np.ones(n_q), np.zeros(n_q), f, f.copy(), 6.0, a_m1, a_m2,
+                                   a_pair, a_col)
     nodes = np.zeros((1, 4))
-    for per_agent in (np.zeros((1, 1, 1)), np.zeros((0, 0, 0))):
-        accumulate(xs, order, xs.copy(), i, f, f.copy(), np.full(g, 2.0), kind, degree, offset, coef, f.copy(),
-                   np.full(g, 2.0), np.full(g, 0.5), 500.0, nodes, nodes.copy(), np.array([4], dtype=np.int64),
-                   np.ones(g), i.copy(), buf.copy(), i.copy(), i.copy(), n_a, np.zeros((1, 1)), per_agent)
+    for per_agent in (np.zeros((n_steps, 1, k_total)), np.zeros((0, 0, 0))):
+        kernels.accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, degree, offset,
+                           coef, f.copy(), np.full(n_q, 2.0), np.full(n_q, 0.5), 500.0, nodes, nodes.copy(),
+                           np.array([4], dtype=np.int64), np.ones(n_q), idx, np.zeros(n_a), a_pair, a_col, n_a,
+                           np.zeros((n_steps, k_total)), per_agent)
 
 
 def compile_kernel() -> Kernels:
-    """``(list_anisotropic, accumulate, series_table, sort_rows)`` jitted, compiled (or loaded from the cache)
+    """The :class:`Kernels` jitted, compiled (or loaded from the cache)
     and warmed up once per process. Raises ``ImportError`` / numba errors when numba cannot compile here (the
     caller falls back to torch)."""
     global _KERNELS
