@@ -254,10 +254,16 @@ class ExactEstimator(RiskEstimator):
         kind = np.full(iso.size, _KERNEL_ANISOTROPIC, dtype=np.int64)
         series = iso & (y <= COMPILED_SERIES_MAX_Y)
         kind[series] = _KERNEL_SERIES
-        degree = np.zeros(iso.size, dtype=np.int64)
-        offset = np.zeros(iso.size, dtype=np.int64)
-        # P(n+1, y) yⁿ / n! up to each series pair's own degree, flat (the kernel's Horner chain in ν = d²/r²).
-        coef = self._kernel.series_table(y, kind, COMPILED_SERIES_TOLERANCE, COMPILED_MAX_DEGREE, degree, offset)
+        # Each series pair's own degree (the first whose truncation bound at its y is below the tolerance) and its
+        # coefficients' start in one flat array, filled by the kernel when a rollout first comes within reach.
+        limits = _KERNEL_STATE.get("series_limits")
+        if limits is None:
+            limits = _KERNEL_STATE["series_limits"] = self._kernel.series_limits(COMPILED_SERIES_TOLERANCE,
+                                                                                   COMPILED_MAX_DEGREE)
+        degree = np.where(series, np.minimum(np.searchsorted(limits, y), COMPILED_MAX_DEGREE), 0).astype(np.int64)
+        sizes = np.where(series, degree + 1, 0)
+        offset = np.cumsum(sizes) - sizes
+        coef = np.empty(int(sizes.sum()))
         left = iso & ~series
         for row, (min_y, _) in enumerate(disc_mass.HERMITE_NODES):
             band = left & (y >= min_y)
@@ -269,7 +275,8 @@ class ExactEstimator(RiskEstimator):
         table = {
             "r": r, "var": var, "inv_y": 1.0 / y, "reach": reach, "major_std": major_std, "minor_std": minor_std,
             "ex": -np.sin(angle), "ey": np.cos(angle), "kind": kind, "degree": degree, "offset": offset,
-            "coef": coef, "perm": perm, "anisotropic": int((kind == _KERNEL_ANISOTROPIC).sum()),
+            "coef": coef, "filled": np.zeros(iso.size, dtype=np.bool_), "y": y, "perm": perm,
+            "anisotropic": int((kind == _KERNEL_ANISOTROPIC).sum()),
             "weight": np.tile(inputs.weights[pick].detach().to(torch.float64).numpy(), steps),
             "agent": np.tile(agent_of if perm is None else agent_of[perm], steps),
         }
@@ -326,7 +333,8 @@ class ExactEstimator(RiskEstimator):
                     a_mass[start:stop] = mass.to(torch.float64).numpy()
             h_node, h_weight, h_count = _tables()
             n_iso = kernel.accumulate(xs, order, ys, starts, low, scale, near, n_near, mu, pairs["reach"], kind,
-                                      pairs["degree"], pairs["offset"], pairs["coef"], pairs["var"], pairs["inv_y"],
+                                      pairs["degree"], pairs["offset"], pairs["coef"], pairs["filled"], pairs["y"],
+                                      pairs["var"], pairs["inv_y"],
                                       r, COMPILED_MAX_MU, h_node, h_weight, h_count, pairs["weight"],
                                       pairs["agent"], a_mass, a_pair, a_col, n_a, joint, agents_out)
         self.stats = {"candidates": k * steps * n_q, "pairs_near": int(n_near), "evaluated": int(n_iso) + int(n_a)}

@@ -195,9 +195,9 @@ def _exp_neg(x):  # pragma: no cover - compiled (inlined)
 _EXP_NEG = numba.njit(inline="always", cache=True)(_exp_neg)
 
 
-def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, degree, offset, coef, var,
-                inv_y, radius, max_mu, h_node, h_weight, h_count, weight, agent, a_mass, a_pair, a_col, n_a, joint,
-                per_agent):  # pragma: no cover - compiled
+def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, degree, offset, coef, filled,
+                y, var, inv_y, radius, max_mu, h_node, h_weight, h_count, weight, agent, a_mass, a_pair, a_col, n_a,
+                joint, per_agent):  # pragma: no cover - compiled
     """Per step, over the pairs ``near[:n_near]`` (g = t · Q + i, in g order, mean ``means[i, t]``; rollouts binned
     as :func:`_bin_rows` leaves them): every pair's surviving entries (isotropic: the series or Hermite,
     evaluated here; anisotropic: the listed masses ``a_mass`` [n_a]) summed per rollout into the agent's P^o, and
@@ -210,7 +210,8 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
     list is branch-free (every rollout in the x window is written, the count advances when within reach).
 
     Series pairs: ``coef[offset[g] + n]`` = P(n+1, y) yⁿ / n!, a polynomial in ν = μ / y = d² / r² (no
-    factorial underflows at high degree), times e^{−μ}, μ = d² / 2 s² clamped at ``max_mu``.
+    factorial underflows at high degree), times e^{−μ}, μ = d² / 2 s² clamped at ``max_mu``; filled the first
+    time a rollout comes within reach (``filled[g]``), so that pairs no rollout reaches cost nothing.
     """
     count = 0
     sqrt2 = math.sqrt(2.0)
@@ -288,6 +289,9 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
                 to_nu = inv_y[g]
                 base = offset[g]
                 n = degree[g]
+                if not filled[g]:  # first rollout within reach of this pair (the table is kept per prediction)
+                    _FILL_SERIES(y[g], n, coef, base)
+                    filled[g] = True
                 top = coef[base + n]
                 for e in range(n_buf):
                     mu = buf_mu[e] * to_mu
@@ -329,48 +333,51 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
     return count
 
 
-def _series_table(y, kind, tolerance, max_degree, degree, offset):  # pragma: no cover - compiled
-    """The series coefficients of every SERIES pair g: ``degree[g]`` the smallest N ≤ ``max_degree`` with
-    Pr(Pois(y_g) ≥ N + 2) < ``tolerance`` (the truncation bound), ``offset[g]`` its start in the returned flat
-    array, which holds P(n+1, y_g) yⁿ / n! = Pr(Pois(y_g) ≥ n+1) yⁿ / n! for n = 0 .. N (the Poisson pmf by
-    its recursion p_m = p_{m−1} y / m; yⁿ / n! likewise). Other pairs get degree 0 and no coefficients."""
-    n_pairs = y.shape[0]
-    total = 0
-    for g in range(n_pairs):
-        offset[g] = total
-        if kind[g] != SERIES:
-            degree[g] = 0
-            continue
-        value = y[g]
-        pmf = math.exp(-value)
-        cdf = pmf
-        n = 0
-        # tail after n terms is Pr(Pois ≥ n + 2) = 1 − cdf(n + 1)
-        pmf_next = pmf * value
-        while n < max_degree and 1.0 - (cdf + pmf_next) >= tolerance:
-            n += 1
-            cdf += pmf_next
-            pmf_next *= value / (n + 1)
-        degree[g] = n
-        total += n + 1
-    coef = np.zeros(total)
-    for g in range(n_pairs):
-        if kind[g] != SERIES:
-            continue
-        value = y[g]
-        pmf = math.exp(-value)
-        cdf = pmf
-        power = 1.0
-        base = offset[g]
+def _poisson_tail(n_plus_2, value):  # pragma: no cover - compiled
+    """Pr(Pois(value) ≥ n_plus_2) as 1 − Σ_{m < n_plus_2} pmf(m) (the pmf by its recursion)."""
+    pmf = math.exp(-value)
+    cdf = pmf
+    for m in range(1, n_plus_2):
+        pmf *= value / m
+        cdf += pmf
+    return 1.0 - cdf
+
+
+def _series_limits(tolerance, max_degree):  # pragma: no cover - compiled
+    """``limits[n]``: a y (by bisection, from below) up to which the series truncated after n terms errs below
+    ``tolerance`` (Pr(Pois(y) ≥ n + 2) < tolerance), n = 0 .. ``max_degree``; non-decreasing in n. A pair's degree
+    is the first n with limits[n] ≥ y (never too few terms)."""
+    limits = np.empty(max_degree + 1)
+    for n in range(max_degree + 1):
+        lo, hi = 0.0, 1000.0
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            if _POISSON_TAIL(n + 2, mid) < tolerance:
+                lo = mid
+            else:
+                hi = mid
+        limits[n] = lo if n == 0 or lo > limits[n - 1] else limits[n - 1]
+    return limits
+
+
+def _fill_series(value, n, coef, base):  # pragma: no cover - compiled (inlined)
+    """``coef[base + m]`` = P(m+1, y) yᵐ / m! = Pr(Pois(y) ≥ m+1) yᵐ / m! for m = 0 .. n, y = ``value`` (the
+    Poisson pmf by its recursion p_m = p_{m−1} y / m; yᵐ / m! likewise)."""
+    pmf = math.exp(-value)
+    cdf = pmf
+    power = 1.0
+    tail = 1.0 - cdf
+    coef[base] = tail if tail > 0.0 else 0.0
+    for m in range(1, n + 1):
+        pmf *= value / m
+        cdf += pmf
+        power *= value / m
         tail = 1.0 - cdf
-        coef[base] = tail if tail > 0.0 else 0.0
-        for m in range(1, degree[g] + 1):
-            pmf *= value / m
-            cdf += pmf
-            power *= value / m
-            tail = 1.0 - cdf
-            coef[base + m] = (tail if tail > 0.0 else 0.0) * power
-    return coef
+        coef[base + m] = (tail if tail > 0.0 else 0.0) * power
+
+
+_POISSON_TAIL = numba.njit(cache=True)(_poisson_tail)
+_FILL_SERIES = numba.njit(inline="always", cache=True)(_fill_series)
 
 
 class Kernels(NamedTuple):
@@ -380,7 +387,7 @@ class Kernels(NamedTuple):
     near_pairs: Callable[..., int]
     list_anisotropic: Callable[..., int]
     accumulate: Callable[..., int]
-    series_table: Callable[..., np.ndarray]
+    series_limits: Callable[..., np.ndarray]
 
 
 _KERNELS: Optional[Kernels] = None
@@ -388,7 +395,7 @@ _KERNELS: Optional[Kernels] = None
 
 def _jit(cache: bool) -> Kernels:
     jit = numba.njit(cache=cache, nogil=True, fastmath=False)
-    return Kernels(jit(_bin_rows), jit(_near_pairs), jit(_list_anisotropic), jit(_accumulate), jit(_series_table))
+    return Kernels(jit(_bin_rows), jit(_near_pairs), jit(_list_anisotropic), jit(_accumulate), jit(_series_limits))
 
 
 def _warm_up(kernels: Kernels) -> None:
@@ -405,9 +412,10 @@ def _warm_up(kernels: Kernels) -> None:
     near = np.zeros(n_q, dtype=np.int64)
     n_near = kernels.near_pairs(box, means, reach, near)
     kind = np.array([SERIES, HERMITE, ANISOTROPIC], dtype=np.int64)
-    degree, offset = np.zeros(n_q, dtype=np.int64), np.zeros(n_q, dtype=np.int64)
-    coef = kernels.series_table(np.full(n_q, 0.5), kind, 1e-10, 8, degree, offset)
-    degree[1] = 0  # the Hermite row
+    limits = kernels.series_limits(1e-10, 8)
+    degree = np.array([int(np.searchsorted(limits, 0.5)), 0, 0], dtype=np.int64)
+    offset = np.zeros(n_q, dtype=np.int64)
+    coef = np.empty(int(degree[0]) + 1)
     f = np.full(n_q, 0.1)
     idx = np.zeros(n_q, dtype=np.int64)
     capacity = n_q * k_total
@@ -419,7 +427,8 @@ def _warm_up(kernels: Kernels) -> None:
     nodes = np.zeros((1, 4))
     for per_agent in (np.zeros((n_steps, 1, k_total)), np.zeros((0, 0, 0))):
         kernels.accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, degree, offset,
-                           coef, f.copy(), np.full(n_q, 2.0), np.full(n_q, 0.5), 500.0, nodes, nodes.copy(),
+                           coef, np.zeros(n_q, dtype=np.bool_), np.full(n_q, 0.5), f.copy(), np.full(n_q, 2.0),
+                           np.full(n_q, 0.5), 500.0, nodes, nodes.copy(),
                            np.array([4], dtype=np.int64), np.ones(n_q), idx, np.zeros(n_a), a_pair, a_col, n_a,
                            np.zeros((n_steps, k_total)), per_agent)
 
