@@ -218,3 +218,33 @@ def test_compiled_path_matches_the_disc_mass_across_the_series_range(y):
     expected = _disc_mass_mpmath(y, d * d / (2 * s * s))
     tolerance = 2e-10 if y <= COMPILED_SERIES_MAX_Y else 2e-7
     assert np.abs(got - expected).max() < tolerance
+
+
+@pytest.mark.parametrize("sharp", [False, True])
+def test_compiled_anisotropic_series_matches_quadrature(sharp):
+    """Anisotropic modes on the compiled path: Ruben's series (y₁ = r²/2σ₁² ≤ 100) to 1e-10 of adaptive quadrature
+    on random entries (axis ratios 1–10, any angle, offsets across the cull box, no culling); sharper minor axes
+    take the adaptive rules of disc_mass (its calibrated 4.5e-8, here 1e-7)."""
+    from dra_mppi_ros.risk.exact import COMPILED_SERIES_MAX_Y
+
+    est = make_estimator("exact", dtype=torch.float64)
+    if est._kernel is None:
+        pytest.skip("numba is not importable here")
+    est.kernel_sigmas = math.inf
+    rng = np.random.default_rng(41 + sharp)
+    worst = 0.0
+    for _ in range(24):
+        r = rng.uniform(0.45, 0.9)
+        y_lo, y_hi = (COMPILED_SERIES_MAX_Y * 1.05, 600.0) if sharp else (0.05, COMPILED_SERIES_MAX_Y * 0.999)
+        s1 = r / math.sqrt(2.0 * rng.uniform(y_lo, y_hi))
+        s2 = s1 * 10 ** rng.uniform(0.01, 1.0)
+        angle = rng.uniform(0, math.pi)
+        cov = rotation(angle) @ np.diag([s1**2, s2**2]) @ rotation(angle).T
+        offsets = rng.uniform(-1, 1, (5, 2)) * [r + 6.5 * s1, r + 6.5 * s2]
+        centres = offsets @ rotation(angle).T  # disc centres relative to the mean, in the world frame
+        mean = np.array([0.3, -0.2])
+        means, covs, weights = single_mode(mean, cov)
+        got = est(mean + centres[:, None, :], means, covs, weights, r).numpy()[:, 0]
+        for centre, value in zip(centres, got):
+            worst = max(worst, abs(value - quad_mass(mean, cov, mean + centre, r)))
+    assert worst < (1e-7 if sharp else 1e-10), worst

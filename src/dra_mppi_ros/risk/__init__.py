@@ -20,11 +20,12 @@ T = 20, 4–12 pedestrians); costs are one CPU thread of the development machine
 
 - ``exact`` — the true joint CP under independence, 1 − Π_o (1 − P^o), P^o the mixture's mass in the
   disc: the noncentral χ² CDF as a Poisson series (Horner in d²/2s²) or Gauss–Hermite for isotropic
-  modes, a rotated 1-D Gauss–Legendre integral (24 nodes, only where the mode can reach the disc)
-  for anisotropic ones (:mod:`.exact`, :mod:`.disc_mass`). Error < 1e-6 (float32; 1e-7 float64).
+  modes, an adaptive 1-D integral (only where the mode can reach the disc) for anisotropic ones
+  (:mod:`.exact`, :mod:`.disc_mass`). Error < 1e-6 (float32; 1e-7 float64).
   (rollout, step, mode) entries that provably hold less than 1e-9 / N_o of their mode are culled (the
   joint CP moves by < 1e-9; :func:`.exact.cull_sigmas`); on CPUs with numba the rest runs in a compiled
-  kernel (:mod:`.exact_kernel`) — 6–12 % of the entries survive in a 48 × 4-mode crowd.
+  kernel (:mod:`.exact_kernel`: series for both kinds of mode, ~1e-10 per entry) — 6–13 % of the
+  entries survive in a 48 × 4-mode crowd.
   Cost ~3 ms for 12 isotropic agents, ~5–6 ms for 8 agents × 4 modes, 5–15 ms when anisotropic.
 - ``monte_carlo`` — the paper's estimator exactly (rectangle per step, N_mc uniform points drawn once,
   P_joint = 1 − Π(1 − p) on *densities*, P̂ = π r² / N_in Σ P_joint 1[in disc]) with a sorted

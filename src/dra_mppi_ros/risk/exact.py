@@ -7,12 +7,15 @@ the joint CP of every (rollout, step) changes by at most :data:`CULL_TOLERANCE` 
 most entries are farther apart than that and contribute nothing (``stats`` counts what survives: 6–12 %
 of the K · T · Q entries with 48 pedestrians × 4 modes around the robot).
 
-On CPU tensors with numba the compiled path runs (:mod:`.exact_kernel`, float64 inside): rollouts sorted
-by x per step, each pair visits only the rollouts within its reach, the isotropic entries are evaluated
-in the loop and the surviving anisotropic entries listed for the vectorised anisotropic kernel below, the
-joint accumulated per step — no [pairs, K] temporaries. Otherwise (CUDA, no numba) the torch path:
-isotropic pairs reached by some rollout are evaluated densely over K (a dense SIMD pass is cheaper than
-gathering there), anisotropic ones only at their surviving entries. Kernels:
+On CPU tensors with numba the compiled path runs (:mod:`.exact_kernel`, float64 inside): rollouts binned
+by x per step, each pair visits only the rollouts within its reach, every entry of a mode that is not sharp
+is evaluated in the loop by a series — the Poisson series of the noncentral χ² for isotropic modes, Ruben's
+series (a mixture of central χ² CDFs) for anisotropic ones, both in P(k+1, y) with y = r²/2σ_min² ≤ 100 and
+truncated where the bound P(N+2, y) < 1e-10 — and the joint accumulated per step, no [pairs, K] temporaries.
+Sharper modes take Gauss–Hermite (isotropic) or the listed entries go to :func:`.disc_mass.anisotropic_mass`.
+Otherwise (CUDA, no numba) the torch path: isotropic pairs reached by some rollout are evaluated densely
+over K (a dense SIMD pass is cheaper than gathering there), anisotropic ones only at their surviving
+entries. Torch-path kernels:
 
 - isotropic (Σ = s² I to 1e-6 relative) → the Poisson series (y = r²/2s² < 16) bucketed by the
   Horner degree its y needs, or Gauss–Hermite for sharper modes (see :mod:`.disc_mass`);
@@ -22,8 +25,10 @@ gathering there), anisotropic ones only at their surviving entries. Kernels:
 ``cull=False`` evaluates every entry (the reference of the culling tests; in float32 far entries then
 carry the kernels' rounding noise, ~1e-8, which culling removes).
 
-Error: < 1e-6 absolute per agent in float32 (~1e-7 in float64), plus the float32 rounding of the
-inputs' differences. Cost on one CPU thread, K = 400, T = 20: see ``scripts/benchmark_risk``.
+Error: torch path < 1e-6 absolute per agent in float32 (~1e-7 in float64); compiled path ~1e-10 per entry
+for modes with y ≤ 100 (isotropic: against a 30-digit reference; anisotropic: against adaptive quadrature),
+as the torch path's kernels for sharper ones; plus the float32 rounding of the inputs' differences. Cost on
+one CPU thread, K = 400, T = 20: see ``scripts/benchmark_risk``.
 """
 
 from __future__ import annotations
@@ -94,7 +99,7 @@ def cull_sigmas(num_agents: int, tolerance: float = CULL_TOLERANCE) -> float:
 
 
 _KERNEL_STATE: Dict[str, Any] = {}
-_KERNEL_SERIES, _KERNEL_HERMITE, _KERNEL_ANISOTROPIC = 0, 1, 2
+_KERNEL_SERIES, _KERNEL_HERMITE, _KERNEL_ANISOTROPIC, _KERNEL_ANISOTROPIC_SERIES = 0, 1, 2, 3
 #: (degree, largest y) of each series bucket, capped at SERIES_MAX_Y.
 _BUCKET_LIMITS = tuple((degree, min(max_y, disc_mass.SERIES_MAX_Y)) for degree, max_y in disc_mass.SERIES_BUCKETS)
 
@@ -254,6 +259,13 @@ class ExactEstimator(RiskEstimator):
         kind = np.full(iso.size, _KERNEL_ANISOTROPIC, dtype=np.int64)
         series = iso & (y <= COMPILED_SERIES_MAX_Y)
         kind[series] = _KERNEL_SERIES
+        # Anisotropic modes whose minor axis is not sharp: Ruben's series in P(k+1, y₁), y₁ = r²/2σ₁², the same
+        # truncation bound and degree table (the error is at most P(N+2, y₁) whatever the offset).
+        y_minor = r * r / (2.0 * minor_std**2)
+        ruben = ~iso & (y_minor <= COMPILED_SERIES_MAX_Y)
+        kind[ruben] = _KERNEL_ANISOTROPIC_SERIES
+        y = np.where(ruben, y_minor, y)
+        series = series | ruben
         # Each series pair's own degree (the first whose truncation bound at its y is below the tolerance) and its
         # coefficients' start in one flat array, filled by the kernel when a rollout first comes within reach.
         limits = _KERNEL_STATE.get("series_limits")
@@ -334,9 +346,9 @@ class ExactEstimator(RiskEstimator):
             h_node, h_weight, h_count = _tables()
             n_iso = kernel.accumulate(xs, order, ys, starts, low, scale, near, n_near, mu, pairs["reach"], kind,
                                       pairs["degree"], pairs["offset"], pairs["coef"], pairs["filled"], pairs["y"],
-                                      pairs["var"], pairs["inv_y"],
-                                      r, COMPILED_MAX_MU, h_node, h_weight, h_count, pairs["weight"],
-                                      pairs["agent"], a_mass, a_pair, a_col, n_a, joint, agents_out)
+                                      pairs["var"], pairs["inv_y"], r, pairs["ex"], pairs["ey"], pairs["minor_std"],
+                                      pairs["major_std"], float(sigmas), COMPILED_MAX_MU, h_node, h_weight, h_count,
+                                      pairs["weight"], pairs["agent"], a_mass, a_pair, a_col, n_a, joint, agents_out)
         self.stats = {"candidates": k * steps * n_q, "pairs_near": int(n_near), "evaluated": int(n_iso) + int(n_a)}
         if per_agent:
             return torch.from_numpy(agents_out).to(self.dtype)

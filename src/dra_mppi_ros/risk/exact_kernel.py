@@ -1,14 +1,21 @@
 """Compiled (numba) CPU kernel of the ``exact`` estimator: every surviving (rollout, step, mode) entry's
 weighted disc mass, accumulated per (step, agent, rollout), in one fused loop (float64 throughout).
 
-Same culling bound as the torch path (:func:`.exact.cull_sigmas`) and the same kernels in float64, with
-two differences where float64 allows more: the Poisson series serves every isotropic mode with
-y = r²/2s² ≤ :data:`.exact.COMPILED_SERIES_MAX_Y` (100; the torch path stops at 16 and uses Gauss–Hermite,
-whose erf calls cost ~20× a Horner term), each pair with its own degree for a truncation bound of
-:data:`.exact.COMPILED_SERIES_TOLERANCE` (1e-10), its coefficients scaled so that no factorial underflows;
-and e^{−μ} is computed by :func:`_exp_neg`, plain arithmetic that vectorises. Sharper modes use
-Gauss–Hermite; anisotropic ones the rules of :func:`.disc_mass.anisotropic_mass`, run vectorised in torch on
-the entries :func:`_list_anisotropic` lists.
+Same culling bound as the torch path (:func:`.exact.cull_sigmas`); the kernels are series that float64 makes
+cheap and exact, in P(k+1, y) = Pr(Pois(y) ≥ k+1) with y = r²/2σ_min² ≤ :data:`.exact.COMPILED_SERIES_MAX_Y`
+(100), each pair with its own degree N for a truncation bound P(N+2, y) < :data:`.exact.COMPILED_SERIES_TOLERANCE`
+(1e-10) whatever the offset:
+
+- isotropic modes: the noncentral χ² CDF, Σ_k Pois(k; μ) P(k+1, y), by Horner in ν = d²/r² with coefficients
+  scaled so that no factorial underflows, times e^{−μ} (:func:`_exp_neg`, plain arithmetic that vectorises;
+  the torch path stops the series at y = 16 and uses Gauss–Hermite, whose erf calls cost ~20× a term);
+- anisotropic modes: Ruben's series (Ann. Math. Stat. 33, 1962; Kotz, Johnson & Boyd 1967) for the quadratic
+  form σ₁²(Z₁+δ₁)² + σ₂²(Z₂+δ₂)² ≤ r² with β = σ₁² (the minor variance): P = Σ_k c_k P(k+1, r²/2σ₁²), the
+  mixture weights c_k ≥ 0 (Σ c_k = 1) from c₀ = (σ₁/σ₂) e^{−(δ₁²+δ₂²)/2} and a recursion that is O(1) per term
+  in two dimensions, evaluated for a pair's entries in lockstep (it vectorises); no quadrature, no erf.
+
+Sharper modes (y > 100) use Gauss–Hermite (isotropic) or the adaptive rules of
+:func:`.disc_mass.anisotropic_mass`, run vectorised in torch on the entries :func:`_list_anisotropic` lists.
 
 No [pairs, K] temporaries: the rollouts of each step are binned by x once per call (:func:`_bin_rows`, a
 counting sort), each (step, mode) pair within reach of the step's bounding box (:func:`_near_pairs`) visits
@@ -34,6 +41,8 @@ import numpy as np
 SERIES = 0
 HERMITE = 1
 ANISOTROPIC = 2
+#: Anisotropic modes whose minor axis is not sharp (y₁ = r²/2σ₁² ≤ the series limit): Ruben's series, in the loop.
+ANISOTROPIC_SERIES = 3
 
 
 def _window(starts, low, scale, x0, x1):  # pragma: no cover - compiled (inlined)
@@ -196,8 +205,8 @@ _EXP_NEG = numba.njit(inline="always", cache=True)(_exp_neg)
 
 
 def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, degree, offset, coef, filled,
-                y, var, inv_y, radius, max_mu, h_node, h_weight, h_count, weight, agent, a_mass, a_pair, a_col, n_a,
-                joint, per_agent):  # pragma: no cover - compiled
+                y, var, inv_y, radius, ex, ey, s1, s2, sigmas, max_mu, h_node, h_weight, h_count, weight, agent, a_mass,
+                a_pair, a_col, n_a, joint, per_agent):  # pragma: no cover - compiled
     """Per step, over the pairs ``near[:n_near]`` (g = t · Q + i, in g order, mean ``means[i, t]``; rollouts binned
     as :func:`_bin_rows` leaves them): every pair's surviving entries (isotropic: the series or Hermite,
     evaluated here; anisotropic: the listed masses ``a_mass`` [n_a]) summed per rollout into the agent's P^o, and
@@ -220,6 +229,9 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
     buf_mu = np.empty(k_total)
     buf_nu = np.empty(k_total)
     buf_acc = np.empty(k_total)
+    buf_prev = np.empty(k_total)
+    buf_s = np.empty(k_total)
+    buf_t = np.empty(k_total)
     buf_col = np.empty(k_total, dtype=np.int64)
     row = np.zeros(k_total)
     mark = np.full(k_total, -1, dtype=np.int64)
@@ -273,6 +285,78 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
             cx, cy = means[i, t, 0], means[i, t, 1]
             n_buf = 0
             j0, j1 = _WINDOW(starts[t], low[t], scale[t], cx - big, cx + big)
+            if kd == ANISOTROPIC_SERIES:
+                r = radius[g]
+                a1, a2 = s1[g], s2[g]
+                lim1, lim2 = r + sigmas * a1, r + sigmas * a2
+                ux, uy = ex[g], ey[g]
+                inv1, inv2 = 1.0 / (a1 * a1), 1.0 / (a2 * a2)
+                for j in range(j0, j1):  # the culling tests of _list_anisotropic
+                    ox = xrow[j] - cx
+                    oy = yrow[j] - cy
+                    d2 = ox * ox + oy * oy
+                    if d2 >= big2:
+                        continue
+                    m1 = -(ox * ux + oy * uy)
+                    m2 = -(oy * ux - ox * uy)
+                    if abs(m1) >= lim1 or abs(m2) >= lim2:
+                        continue
+                    if d2 > r * r:
+                        gap = math.sqrt(d2) - r
+                        if gap * gap * d2 >= sigmas * sigmas * (m1 * m1 * a1 * a1 + m2 * m2 * a2 * a2):
+                            continue
+                    buf_mu[n_buf] = m1 * m1 * inv1  # δ₁²
+                    buf_nu[n_buf] = m2 * m2 * inv2  # δ₂²
+                    buf_col[n_buf] = orow[j]
+                    n_buf += 1
+                count += n_buf
+                if n_buf == 0:
+                    p += 1
+                    continue
+                base = offset[g]
+                n = degree[g]
+                if not filled[g]:
+                    _FILL_TAILS(y[g], n, coef, base)
+                    filled[g] = True
+                # Ruben's series: P = Σ_k c_k P(k+1, y₁) with 2k c_k = S_k + δ₂²(1−ρ) T_k + δ₁² c_{k−1},
+                # S_k = Σ_{j<k} ρ^{k−j} c_j, T_k = Σ_{j<k} (k−j) ρ^{k−j−1} c_j (O(1) per term), ρ = 1 − σ₁²/σ₂².
+                rho = 1.0 - a1 * a1 * inv2
+                rest = 1.0 - rho
+                ratio = a1 / a2
+                tail0 = coef[base]
+                for e in range(n_buf):
+                    # δ₁² + δ₂² ≥ 2 max_mu puts the disc ≥ 22σᵢ away on an axis (σ₁ ≥ r/14 here): mass < 1e-16.
+                    half = 0.5 * (buf_mu[e] + buf_nu[e])
+                    c0 = ratio * _EXP_NEG(half) if half < max_mu else 0.0
+                    buf_prev[e] = c0
+                    buf_acc[e] = c0 * tail0
+                    buf_s[e] = 0.0
+                    buf_t[e] = 0.0
+                    buf_nu[e] *= rest
+                for m in range(1, n + 1):
+                    tail = coef[base + m]
+                    inv2m = 0.5 / m
+                    for e in range(n_buf):
+                        prev = buf_prev[e]
+                        s_old = buf_s[e]
+                        t_new = rho * buf_t[e] + s_old + prev
+                        s_new = rho * (s_old + prev)
+                        c = (s_new + buf_nu[e] * t_new + buf_mu[e] * prev) * inv2m
+                        buf_t[e] = t_new
+                        buf_s[e] = s_new
+                        buf_prev[e] = c
+                        buf_acc[e] += c * tail
+                for e in range(n_buf):
+                    buf_acc[e] *= w
+                for e in range(n_buf):
+                    c = buf_col[e]
+                    if mark[c] != stamp:
+                        mark[c] = stamp
+                        cols[n_cols] = c
+                        n_cols += 1
+                    row[c] += buf_acc[e]
+                p += 1
+                continue
             for j in range(j0, j1):
                 ox = xrow[j] - cx
                 oy = yrow[j] - cy
@@ -376,7 +460,21 @@ def _fill_series(value, n, coef, base):  # pragma: no cover - compiled (inlined)
         coef[base + m] = (tail if tail > 0.0 else 0.0) * power
 
 
+def _fill_tails(value, n, coef, base):  # pragma: no cover - compiled (inlined)
+    """``coef[base + m]`` = P(m+1, y) = Pr(Pois(y) ≥ m+1) for m = 0 .. n, y = ``value`` (Ruben's series)."""
+    pmf = math.exp(-value)
+    cdf = pmf
+    tail = 1.0 - cdf
+    coef[base] = tail if tail > 0.0 else 0.0
+    for m in range(1, n + 1):
+        pmf *= value / m
+        cdf += pmf
+        tail = 1.0 - cdf
+        coef[base + m] = tail if tail > 0.0 else 0.0
+
+
 _POISSON_TAIL = numba.njit(cache=True)(_poisson_tail)
+_FILL_TAILS = numba.njit(inline="always", cache=True)(_fill_tails)
 _FILL_SERIES = numba.njit(inline="always", cache=True)(_fill_series)
 
 
@@ -412,6 +510,7 @@ def _warm_up(kernels: Kernels) -> None:
     near = np.zeros(n_q, dtype=np.int64)
     n_near = kernels.near_pairs(box, means, reach, near)
     kind = np.array([SERIES, HERMITE, ANISOTROPIC], dtype=np.int64)
+    kinds = (kind, np.array([ANISOTROPIC_SERIES, HERMITE, ANISOTROPIC], dtype=np.int64))
     limits = kernels.series_limits(1e-10, 8)
     degree = np.array([int(np.searchsorted(limits, 0.5)), 0, 0], dtype=np.int64)
     offset = np.zeros(n_q, dtype=np.int64)
@@ -425,10 +524,11 @@ def _warm_up(kernels: Kernels) -> None:
                                    np.full(n_q, 0.5), np.ones(n_q), np.zeros(n_q), f, f.copy(), 6.0, a_m1, a_m2,
                                    a_pair, a_col)
     nodes = np.zeros((1, 4))
-    for per_agent in (np.zeros((n_steps, 1, k_total)), np.zeros((0, 0, 0))):
+    for per_agent, kind in zip((np.zeros((n_steps, 1, k_total)), np.zeros((0, 0, 0))), kinds):
         kernels.accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, degree, offset,
                            coef, np.zeros(n_q, dtype=np.bool_), np.full(n_q, 0.5), f.copy(), np.full(n_q, 2.0),
-                           np.full(n_q, 0.5), 500.0, nodes, nodes.copy(),
+                           np.full(n_q, 0.5), np.ones(n_q), np.zeros(n_q), f.copy(), f.copy(), 6.0, 500.0, nodes,
+                           nodes.copy(),
                            np.array([4], dtype=np.int64), np.ones(n_q), idx, np.zeros(n_a), a_pair, a_col, n_a,
                            np.zeros((n_steps, k_total)), per_agent)
 
