@@ -126,3 +126,29 @@ def test_bad_limits_and_inputs_raise():
         UnicycleModel().step(np.zeros(4), np.zeros(2), DT)
     with pytest.raises(ValueError):
         UnicycleModel().step(np.zeros(5), np.zeros(2), 0.0)
+
+
+@pytest.mark.parametrize("dtype,tolerance", [(torch.float64, 1e-12), (torch.float32, 2e-5)])
+def test_compiled_rollout_matches_the_torch_path(dtype, tolerance):
+    """The compiled CPU rollout (start inside the bounds) and the torch path give the same trajectories and
+    realised accelerations; a start outside the bounds takes the torch path."""
+    from dra_mppi_ros.dynamics.rollout_kernel import compiled_rollout
+
+    if compiled_rollout() is None:
+        pytest.skip("numba is not importable here")
+    rng = np.random.default_rng(7)
+    compiled, plain = UnicycleModel(), UnicycleModel(compiled=False)
+    controls = torch.as_tensor(rng.normal(scale=3.0, size=(300, 20, 2)), dtype=dtype)
+    for start in ([0.5, -0.2, 0.1, 1.0, 0.3], [0.0, 0.0, 3.0, 2.5, -2.0], [1.0, 2.0, -1.0, 0.0, 0.0]):
+        state = torch.as_tensor(start, dtype=dtype)
+        for limit in (None, 1.8):
+            got, got_applied = compiled.rollout(state, controls, DT, speed_limit=limit)
+            want, want_applied = plain.rollout(state, controls, DT, speed_limit=limit)
+            assert got.dtype == dtype and got.shape == want.shape
+            assert float((got - want).abs().max()) < tolerance
+            assert float((got_applied - want_applied).abs().max()) < tolerance * 50  # divided by dt
+    assert compiled._compiled not in (None, False)
+    outside = torch.as_tensor([0.0, 0.0, 0.0, 3.2, 0.0], dtype=dtype)
+    got, _ = compiled.rollout(outside, controls, DT)
+    want, _ = plain.rollout(outside, controls, DT)
+    assert torch.equal(got, want)

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from dra_mppi_ros.configuration import Field, Schema, schema_dataclass
+from dra_mppi_ros.dynamics.rollout_kernel import compiled_rollout
 from dra_mppi_ros.types import CONTROL_A, CONTROL_ALPHA, STATE_OMEGA, STATE_PSI, STATE_V, STATE_X, STATE_Y
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
@@ -98,8 +99,10 @@ class UnicycleModel:
     (``[5]`` or ``[..., 5]``); the result has the input's type, dtype and device.
     """
 
-    def __init__(self, limits: Optional[UnicycleLimits] = None) -> None:
+    def __init__(self, limits: Optional[UnicycleLimits] = None, compiled: bool = True) -> None:
         self.limits = UnicycleLimits() if limits is None else limits
+        #: The compiled CPU rollout (:mod:`.rollout_kernel`): None until first needed, False when off or unavailable.
+        self._compiled: Any = None if compiled else False
 
     # ------------------------------------------------------------------ single step
     def step(self, state: ArrayLike, control: ArrayLike, dt: float) -> ArrayLike:
@@ -213,6 +216,11 @@ class UnicycleModel:
         v_max = lim.v_max if speed_limit is None else float(speed_limit)
         v0, w0 = state[:, STATE_V], state[:, STATE_OMEGA]
         inside = bool((v0 >= lim.v_min).all() and (v0 <= v_max).all() and (w0.abs() <= lim.omega_max).all())
+        if inside and controls.device.type == "cpu" and self._compiled is not False:
+            kernel = compiled_rollout() if self._compiled is None else self._compiled
+            self._compiled = kernel if kernel is not None else False
+            if kernel is not None:
+                return self._rollout_compiled(kernel, state, controls, dt, v_max)
         options = dict(dtype=controls.dtype, device=controls.device)
         a_lower = torch.tensor([lim.a_min, -lim.alpha_max], **options)
         a_upper = torch.tensor([lim.a_max, lim.alpha_max], **options)
@@ -243,6 +251,20 @@ class UnicycleModel:
         y_seq = _integrate(state[:, STATE_Y], dist * torch.sin(psi_mid))
         applied = torch.stack(((v_seq[:, 1:] - v_seq[:, :-1]) / dt, (w_seq[:, 1:] - w_seq[:, :-1]) / dt), dim=-1)
         return Trajectories(x_seq, y_seq, psi_seq, v_seq, w_seq), applied
+
+    def _rollout_compiled(self, kernel: Any, state: torch.Tensor, controls: torch.Tensor, dt: float,
+                          v_max: float) -> Tuple[Trajectories, torch.Tensor]:
+        """:meth:`rollout_components` by the compiled loop of :mod:`.rollout_kernel` (CPU, start inside bounds)."""
+        lim = self.limits
+        k, steps = controls.shape[0], controls.shape[1]
+        options = dict(dtype=controls.dtype, device=controls.device)
+        out = [torch.empty((k, steps + 1), **options) for _ in range(5)]
+        applied = torch.empty((k, steps, 2), **options)
+        columns = [state[:, i].contiguous().numpy() for i in (STATE_X, STATE_Y, STATE_PSI, STATE_V, STATE_OMEGA)]
+        kernel(*columns, controls.detach().contiguous().numpy(), float(dt), float(lim.a_min), float(lim.a_max),
+               float(lim.alpha_max), float(lim.v_min), float(v_max), float(lim.omega_max),
+               *(o.numpy() for o in out), applied.numpy())
+        return Trajectories(*out), applied
 
     # ------------------------------------------------------------------ helpers
     def clamp_controls(self, controls: torch.Tensor) -> torch.Tensor:
