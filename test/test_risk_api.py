@@ -128,3 +128,46 @@ def test_cuda_matches_cpu(method):
     gpu = joint_collision_probability(positions, *scene.arrays[1:], method=method)
     assert gpu.device.type == "cuda"
     assert (gpu.cpu() - cpu).abs().max() < 1e-3
+
+
+def test_cpu_checks_in_numpy_match_the_torch_checks(monkeypatch):
+    """prepare_inputs checks CPU mixtures in numpy: the same tensors (bit for bit) and the same errors as the torch
+    checks, for tensors and arrays, float32 and float64, zero-weight padding, a float or per-agent radius."""
+    from dra_mppi_ros.risk import inputs as risk_inputs
+
+    calls = []
+    numpy_checks = risk_inputs._prepare_mixture_numpy
+    monkeypatch.setattr(risk_inputs, "_prepare_mixture_numpy", lambda *a: calls.append(1) or numpy_checks(*a))
+    rng = np.random.default_rng(12)
+    cpu = torch.device("cpu")
+    means = rng.normal(size=(5, 3, 4, 2))
+    root = rng.normal(size=(5, 3, 4, 2, 2)) * 0.3
+    covs = root @ np.swapaxes(root, -1, -2) + 1e-3 * np.eye(2)
+    weights = rng.uniform(0.1, 1.0, (5, 3))
+    weights[1, 2] = 0.0
+    means[1, 2] = np.nan  # padding: ignored
+    pos = torch.as_tensor(rng.normal(size=(7, 4, 2)), dtype=torch.float32)
+    cases = [(means, covs, weights, 0.6), (torch.as_tensor(means, dtype=torch.float32),
+                                            torch.as_tensor(covs, dtype=torch.float32),
+                                            torch.as_tensor(weights, dtype=torch.float32), torch.full((5,), 0.55))]
+    for mu, cov, w, radius in cases:
+        for dtype in (torch.float32, torch.float64):
+            got = risk_inputs._prepare_mixture(pos, mu, cov, w, radius, 4, cpu, dtype)
+            want = risk_inputs._prepare_mixture_torch(pos, mu, cov, w, radius, 4, cpu, dtype)
+            assert got[-1] == want[-1]
+            for a, b in zip(got[:-1], want[:-1]):
+                assert a.dtype == b.dtype and torch.equal(a, b)
+    bad_cov = covs.copy()
+    bad_cov[0, 0, 0] = [[1.0, 2.0], [2.0, 1.0]]
+    bad_mu = means.copy()
+    bad_mu[2, 0, 1, 0] = np.inf
+    for mu, cov, w, radius in ((bad_mu, covs, weights, 0.6), (means, bad_cov, weights, 0.6),
+                               (means, covs, -weights, 0.6), (means, covs, weights, 0.0),
+                               (means[:, :, :3], covs, weights, 0.6), (means, covs, weights, np.ones(4))):
+        messages = []
+        for prepare in (risk_inputs._prepare_mixture, risk_inputs._prepare_mixture_torch):
+            with pytest.raises(RiskInputError) as caught:
+                prepare(pos, mu, cov, w, radius, 4, cpu, torch.float32)
+            messages.append(str(caught.value))
+        assert messages[0] == messages[1]
+    assert len(calls) == 4 + 6  # every CPU call above took the numpy checks

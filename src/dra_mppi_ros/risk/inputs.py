@@ -171,10 +171,101 @@ def _same_key(old: Optional[Tuple[Any, ...]], new: Tuple[Any, ...]) -> bool:
     return old[-1] == new[-1]
 
 
+_NUMPY_DTYPES = (torch.float32, torch.float64)
+
+
+def _as_array(value: Any, name: str) -> Optional[np.ndarray]:
+    """``value`` as a numpy array for the CPU checks (a CPU tensor's own memory; other values as float64), or
+    None when it is a tensor numpy cannot hold exactly (half precision, another device): the torch checks run."""
+    if isinstance(value, torch.Tensor):
+        tensor = value.detach()
+        if tensor.device.type != "cpu":
+            return None
+        if not tensor.is_floating_point():
+            tensor = tensor.to(torch.float64)
+        if tensor.dtype not in _NUMPY_DTYPES:
+            return None
+        return tensor.numpy()
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise RiskInputError("%s: cannot be read as a float array (%s)" % (name, error)) from None
+
+
+def _check_finite_array(array: np.ndarray, name: str) -> None:
+    finite = np.isfinite(array)
+    if not finite.all():
+        bad = np.argwhere(~finite)[0].tolist()
+        raise RiskInputError("%s contains NaN or inf (first at index %s)" % (name, bad))
+
+
 def _prepare_mixture(pos: torch.Tensor, means: ArrayLike, covariances: ArrayLike, weights: ArrayLike,
                      radius: Union[float, ArrayLike], steps: int, device: torch.device, dtype: torch.dtype):
     """The mixture's checks and conversions: ``(means float64 [Q, T, 2] absolute, covariances [Q, T, 2, 2],
-    weights [Q], agent [Q], radius [N_o] (dtype), N_o)``; ``pos`` is checked for NaN / inf in turn."""
+    weights [Q], agent [Q], radius [N_o] (dtype), N_o)``; ``pos`` is checked for NaN / inf in turn.
+
+    On the CPU the checks run in numpy (the same arithmetic in the inputs' dtype, the same errors; a few µs per
+    operation instead of torch's ~10 µs on these small arrays); elsewhere, or for dtypes numpy lacks, in torch."""
+    if device.type == "cpu" and pos.device.type == "cpu" and pos.dtype in _NUMPY_DTYPES:
+        arrays = [_as_array(value, name) for value, name in ((means, "means"), (covariances, "covariances"),
+                                                             (weights, "weights"))]
+        rad = radius if isinstance(radius, (int, float)) and not isinstance(radius, bool) else _as_array(radius,
+                                                                                                          "radius")
+        if all(a is not None for a in arrays) and rad is not None:
+            return _prepare_mixture_numpy(pos, arrays[0], arrays[1], arrays[2], rad, steps, dtype)
+    return _prepare_mixture_torch(pos, means, covariances, weights, radius, steps, device, dtype)
+
+
+def _prepare_mixture_numpy(pos: torch.Tensor, mu: np.ndarray, cov: np.ndarray, w: np.ndarray,
+                           radius: Union[float, np.ndarray], steps: int, dtype: torch.dtype):
+    """:func:`_prepare_mixture` on CPU arrays (see there)."""
+    if mu.ndim != 4 or mu.shape[-1] != 2:
+        raise RiskInputError("means must be [N_o, N_m, T, 2], got %s" % (tuple(mu.shape),))
+    n_o, n_m = int(mu.shape[0]), int(mu.shape[1])
+    if int(mu.shape[2]) != steps:
+        raise RiskInputError("means have %d steps but positions have %d" % (int(mu.shape[2]), steps))
+    if tuple(cov.shape) != (n_o, n_m, steps, 2, 2):
+        raise RiskInputError(
+            "covariances must be %s, got %s" % ((n_o, n_m, steps, 2, 2), tuple(cov.shape))
+        )
+    if tuple(w.shape) != (n_o, n_m):
+        raise RiskInputError("weights must be %s, got %s" % ((n_o, n_m), tuple(w.shape)))
+    rad = np.asarray(radius, dtype=np.float64 if isinstance(radius, (int, float)) else None).reshape(-1)
+    if rad.size == 1:
+        rad = np.full(n_o, rad[0], dtype=rad.dtype)
+    if rad.size != n_o:
+        raise RiskInputError("radius must be a float or [N_o=%d], got %d values" % (n_o, rad.size))
+    _check_finite_array(pos.detach().numpy(), "positions")
+    _check_finite_array(w, "weights")
+    _check_finite_array(rad, "radius")
+    if bool((w < 0).any()):
+        raise RiskInputError("weights must be non-negative")
+    if n_o and bool((rad <= 0).any()):
+        raise RiskInputError("radius must be positive")
+
+    active = w > 0
+    agent_index = np.broadcast_to(np.arange(n_o)[:, None], (n_o, n_m))[active]
+    mu_active = mu[active]
+    cov_active = cov[active]
+    _check_finite_array(mu_active, "means (modes with positive weight)")
+    _check_finite_array(cov_active, "covariances (modes with positive weight)")
+    cov_active = 0.5 * (cov_active + cov_active.swapaxes(-1, -2))
+    if cov_active.size:
+        a, b, c = cov_active[..., 0, 0], cov_active[..., 0, 1], cov_active[..., 1, 1]
+        scale = np.maximum(a + c, MIN_STD**2)
+        minor = 0.5 * (a + c) - np.sqrt((0.5 * (a - c)) ** 2 + b * b)
+        if bool((minor < -1e-6 * scale).any()) or bool((a < 0).any()) or bool((c < 0).any()):
+            raise RiskInputError("covariances must be positive semi-definite")
+    return (torch.from_numpy(np.ascontiguousarray(mu_active, dtype=np.float64)),
+            torch.from_numpy(np.ascontiguousarray(cov_active)).to(dtype),
+            torch.from_numpy(np.ascontiguousarray(w[active])).to(dtype),
+            torch.from_numpy(np.ascontiguousarray(agent_index, dtype=np.int64)),
+            torch.from_numpy(np.ascontiguousarray(rad)).to(dtype), n_o)
+
+
+def _prepare_mixture_torch(pos: torch.Tensor, means: ArrayLike, covariances: ArrayLike, weights: ArrayLike,
+                           radius: Union[float, ArrayLike], steps: int, device: torch.device, dtype: torch.dtype):
+    """:func:`_prepare_mixture` in torch (any device, any dtype)."""
     mu = _as_tensor(means, "means", device)
     cov = _as_tensor(covariances, "covariances", device)
     w = _as_tensor(weights, "weights", device)
