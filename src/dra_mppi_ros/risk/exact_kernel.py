@@ -230,6 +230,9 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
     buf_nu = np.empty(k_total)
     buf_acc = np.empty(k_total)
     buf_prev = np.empty(k_total)
+    win_a = np.empty(k_total)
+    win_b = np.empty(k_total)
+    win_k = np.empty(k_total, dtype=np.int64)
     buf_s = np.empty(k_total)
     buf_t = np.empty(k_total)
     buf_col = np.empty(k_total, dtype=np.int64)
@@ -291,24 +294,27 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
                 lim1, lim2 = r + sigmas * a1, r + sigmas * a2
                 ux, uy = ex[g], ey[g]
                 inv1, inv2 = 1.0 / (a1 * a1), 1.0 / (a2 * a2)
-                for j in range(j0, j1):  # the culling tests of _list_anisotropic
+                rr = r * r
+                kk = sigmas * sigmas
+                aa1, aa2 = a1 * a1, a2 * a2
+                for j in range(j0, j1):  # the culling tests of _list_anisotropic, branch-free (vectorises)
+                    q = j - j0
                     ox = xrow[j] - cx
                     oy = yrow[j] - cy
                     d2 = ox * ox + oy * oy
-                    if d2 >= big2:
-                        continue
                     m1 = -(ox * ux + oy * uy)
                     m2 = -(oy * ux - ox * uy)
-                    if abs(m1) >= lim1 or abs(m2) >= lim2:
-                        continue
-                    if d2 > r * r:
-                        gap = math.sqrt(d2) - r
-                        if gap * gap * d2 >= sigmas * sigmas * (m1 * m1 * a1 * a1 + m2 * m2 * a2 * a2):
-                            continue
-                    buf_mu[n_buf] = m1 * m1 * inv1  # δ₁²
-                    buf_nu[n_buf] = m2 * m2 * inv2  # δ₂²
-                    buf_col[n_buf] = orow[j]
-                    n_buf += 1
+                    gap = math.sqrt(d2 if d2 > rr else rr) - r
+                    inside = (d2 < big2) & (abs(m1) < lim1) & (abs(m2) < lim2)
+                    plane = (d2 > rr) & (gap * gap * d2 >= kk * (m1 * m1 * aa1 + m2 * m2 * aa2))
+                    win_a[q] = m1 * m1 * inv1
+                    win_b[q] = m2 * m2 * inv2
+                    win_k[q] = 1 if inside and not plane else 0
+                for q in range(j1 - j0):
+                    buf_mu[n_buf] = win_a[q]  # δ₁²
+                    buf_nu[n_buf] = win_b[q]  # δ₂²
+                    buf_col[n_buf] = orow[j0 + q]
+                    n_buf += win_k[q]
                 count += n_buf
                 if n_buf == 0:
                     p += 1
