@@ -99,9 +99,14 @@ def cull_sigmas(num_agents: int, tolerance: float = CULL_TOLERANCE) -> float:
 
 
 _KERNEL_STATE: Dict[str, Any] = {}
-_KERNEL_SERIES, _KERNEL_HERMITE, _KERNEL_ANISOTROPIC, _KERNEL_ANISOTROPIC_SERIES = 0, 1, 2, 3
-#: (degree, largest y) of each series bucket, capped at SERIES_MAX_Y.
-_BUCKET_LIMITS = tuple((degree, min(max_y, disc_mass.SERIES_MAX_Y)) for degree, max_y in disc_mass.SERIES_BUCKETS)
+
+
+def _cpu_array(tensor: torch.Tensor) -> np.ndarray:
+    """A CPU tensor's values as a contiguous float32 / float64 numpy array for the kernels."""
+    tensor = tensor.detach()
+    if tensor.dtype not in (torch.float32, torch.float64):
+        tensor = tensor.to(torch.float64)
+    return np.ascontiguousarray(tensor.numpy())
 
 
 def cpu_kernel() -> Optional[Kernels]:
@@ -236,61 +241,31 @@ class ExactEstimator(RiskEstimator):
                                        for a, b in zip(cached[0], key))
                 and torch.equal(cached[1], inputs.radius) and torch.equal(cached[2], inputs.agent)):
             return cached[3]
-        steps, n_o = inputs.horizon, inputs.num_agents
+        n_o = inputs.num_agents
         sigmas = cull_sigmas(n_o) if self.kernel_sigmas is None else self.kernel_sigmas
         agent_of = inputs.agent.numpy()
         # The kernel folds an agent when its last pair of a step is done: its modes must be contiguous.
         perm = None if bool(np.all(agent_of[1:] >= agent_of[:-1])) else np.argsort(agent_of, kind="stable")
         pick = slice(None) if perm is None else torch.from_numpy(perm)
-        cv = inputs.covariances[pick].detach().to(torch.float64).numpy().transpose(1, 0, 2, 3).reshape(-1, 2, 2)
-        a, b, c = cv[:, 0, 0], cv[:, 0, 1], cv[:, 1, 1]
-        trace = a + c
-        iso = (np.abs(a - c) <= ISOTROPY_TOLERANCE * trace) & (np.abs(b) <= ISOTROPY_TOLERANCE * trace)
-        r = np.tile(inputs.radius[pick].detach().to(torch.float64).numpy(), steps)
-        floor = MIN_STD**2
-        half_trace = 0.5 * trace
-        spread = np.sqrt((0.5 * (a - c)) ** 2 + b * b)
-        var = np.maximum(half_trace, floor)
-        major_std = np.sqrt(np.maximum(half_trace + spread, floor))
-        minor_std = np.sqrt(np.maximum(half_trace - spread, floor))
-        reach = r + sigmas * np.where(iso, np.sqrt(var), major_std)
-        angle = 0.5 * np.arctan2(2.0 * b, a - c)
-        y = r * r / (2.0 * var)
-        kind = np.full(iso.size, _KERNEL_ANISOTROPIC, dtype=np.int64)
-        series = iso & (y <= COMPILED_SERIES_MAX_Y)
-        kind[series] = _KERNEL_SERIES
-        # Anisotropic modes whose minor axis is not sharp: Ruben's series in P(k+1, y₁), y₁ = r²/2σ₁², the same
-        # truncation bound and degree table (the error is at most P(N+2, y₁) whatever the offset).
-        y_minor = r * r / (2.0 * minor_std**2)
-        ruben = ~iso & (y_minor <= COMPILED_SERIES_MAX_Y)
-        kind[ruben] = _KERNEL_ANISOTROPIC_SERIES
-        y = np.where(ruben, y_minor, y)
-        series = series | ruben
-        # Each series pair's own degree (the first whose truncation bound at its y is below the tolerance) and its
-        # coefficients' start in one flat array, filled by the kernel when a rollout first comes within reach.
         limits = _KERNEL_STATE.get("series_limits")
         if limits is None:
             limits = _KERNEL_STATE["series_limits"] = self._kernel.series_limits(COMPILED_SERIES_TOLERANCE,
                                                                                    COMPILED_MAX_DEGREE)
-        degree = np.where(series, np.minimum(np.searchsorted(limits, y), COMPILED_MAX_DEGREE), 0).astype(np.int64)
-        sizes = np.where(series, degree + 1, 0)
-        offset = np.cumsum(sizes) - sizes
-        coef = np.empty(int(sizes.sum()))
-        left = iso & ~series
-        for row, (min_y, _) in enumerate(disc_mass.HERMITE_NODES):
-            band = left & (y >= min_y)
-            degree[band] = row
-            kind[band] = _KERNEL_HERMITE
-            left &= ~band
-        if bool(left.any()):
+        hermite_min_y = np.array([min_y for min_y, _ in disc_mass.HERMITE_NODES], dtype=np.float64)
+        (r, var, y, inv_y, reach, minor_std, major_std, ex, ey, kind, degree, offset, weight, agent, total,
+         listed) = self._kernel.pair_table(
+            _cpu_array(inputs.covariances[pick]), _cpu_array(inputs.radius[pick]), _cpu_array(inputs.weights[pick]),
+            np.ascontiguousarray(agent_of if perm is None else agent_of[perm], dtype=np.int64), float(sigmas),
+            ISOTROPY_TOLERANCE, MIN_STD**2, COMPILED_SERIES_MAX_Y, limits, COMPILED_MAX_DEGREE, hermite_min_y)
+        if bool((degree < 0).any()):
             raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
+        # Series coefficients (isotropic: P(n+1, y) yⁿ / n!; anisotropic: P(n+1, y₁)) up to each pair's own degree,
+        # in one flat array filled by the kernel when a rollout first comes within a pair's reach.
         table = {
-            "r": r, "var": var, "inv_y": 1.0 / y, "reach": reach, "major_std": major_std, "minor_std": minor_std,
-            "ex": -np.sin(angle), "ey": np.cos(angle), "kind": kind, "degree": degree, "offset": offset,
-            "coef": coef, "filled": np.zeros(iso.size, dtype=np.bool_), "y": y, "perm": perm,
-            "anisotropic": int((kind == _KERNEL_ANISOTROPIC).sum()),
-            "weight": np.tile(inputs.weights[pick].detach().to(torch.float64).numpy(), steps),
-            "agent": np.tile(agent_of if perm is None else agent_of[perm], steps),
+            "r": r, "var": var, "y": y, "inv_y": inv_y, "reach": reach, "major_std": major_std, "minor_std": minor_std,
+            "ex": ex, "ey": ey, "kind": kind, "degree": degree, "offset": offset, "coef": np.empty(int(total)),
+            "filled": np.zeros(kind.size, dtype=np.bool_), "perm": perm, "anisotropic": int(listed),
+            "weight": weight, "agent": agent,
         }
         self._pairs = (key, inputs.radius.clone(), inputs.agent.clone(), table)
         return table

@@ -484,6 +484,76 @@ _FILL_TAILS = numba.njit(inline="always", cache=True)(_fill_tails)
 _FILL_SERIES = numba.njit(inline="always", cache=True)(_fill_series)
 
 
+def _pair_table(cov, radius, weight, agent, sigmas, iso_tolerance, floor, max_y, limits, max_degree,
+                hermite_min_y):  # pragma: no cover - compiled
+    """What the kernels need of every (step, mode) pair g = t · Q + i, from the modes' covariances ``cov``
+    [Q, T, 2, 2], combined ``radius``, ``weight`` and ``agent`` [Q] (float64 inside): the kernel kind (isotropic to
+    ``iso_tolerance`` relative → SERIES for y = r²/2s² ≤ ``max_y`` else HERMITE, with the first row of
+    ``hermite_min_y`` it reaches in ``degree``; anisotropic → ANISOTROPIC_SERIES for y₁ = r²/2σ₁² ≤ ``max_y`` else
+    ANISOTROPIC), the series degree (the first n with ``limits[n]`` ≥ y, at most ``max_degree``) and the start of
+    its coefficients in one flat array (``offset``; ``total`` of them), the isotropic variance (floored), the
+    principal stds (floored), the minor axis, the culling reach r + k σ (σ_major when anisotropic).
+    Returns ``(r, var, y, inv_y, reach, minor, major, ex, ey, kind, degree, offset, w, agent, total, n_listed)``,
+    ``n_listed`` the ANISOTROPIC pairs (their entries are listed for the torch rules)."""
+    n_q, n_steps = cov.shape[0], cov.shape[1]
+    n_pairs = n_q * n_steps
+    r_out, var_out, y_out, inv_y = np.empty(n_pairs), np.empty(n_pairs), np.empty(n_pairs), np.empty(n_pairs)
+    reach, minor_out, major_out = np.empty(n_pairs), np.empty(n_pairs), np.empty(n_pairs)
+    ex, ey, w_out = np.empty(n_pairs), np.empty(n_pairs), np.empty(n_pairs)
+    kind = np.empty(n_pairs, dtype=np.int64)
+    degree = np.zeros(n_pairs, dtype=np.int64)
+    offset = np.zeros(n_pairs, dtype=np.int64)
+    agent_out = np.empty(n_pairs, dtype=np.int64)
+    total = 0
+    n_listed = 0
+    for t in range(n_steps):
+        for i in range(n_q):
+            g = t * n_q + i
+            a = float(cov[i, t, 0, 0])
+            b = float(cov[i, t, 0, 1])
+            c = float(cov[i, t, 1, 1])
+            r = float(radius[i])
+            trace = a + c
+            iso = abs(a - c) <= iso_tolerance * trace and abs(b) <= iso_tolerance * trace
+            half = 0.5 * trace
+            spread = math.sqrt((0.5 * (a - c)) ** 2 + b * b)
+            var = half if half > floor else floor
+            up, down = half + spread, half - spread
+            major = math.sqrt(up if up > floor else floor)
+            minor = math.sqrt(down if down > floor else floor)
+            angle = 0.5 * math.atan2(2.0 * b, a - c)
+            r_out[g], var_out[g], minor_out[g], major_out[g] = r, var, minor, major
+            ex[g], ey[g] = -math.sin(angle), math.cos(angle)
+            w_out[g], agent_out[g] = float(weight[i]), agent[i]
+            if iso:
+                reach[g] = r + sigmas * math.sqrt(var)
+                y = r * r / (2.0 * var)
+                kd = SERIES if y <= max_y else HERMITE
+            else:
+                reach[g] = r + sigmas * major
+                y = r * r / (2.0 * minor * minor)
+                kd = ANISOTROPIC_SERIES if y <= max_y else ANISOTROPIC
+            y_out[g], inv_y[g] = y, 1.0 / y
+            kind[g] = kd
+            offset[g] = total
+            if kd == SERIES or kd == ANISOTROPIC_SERIES:
+                n = np.searchsorted(limits, y)
+                n = n if n < max_degree else max_degree
+                degree[g] = n
+                total += n + 1
+            elif kd == HERMITE:
+                row = -1
+                for h in range(hermite_min_y.shape[0]):
+                    if y >= hermite_min_y[h]:
+                        row = h
+                        break
+                degree[g] = row  # -1: no row reaches (the caller raises)
+            else:
+                n_listed += 1
+    return (r_out, var_out, y_out, inv_y, reach, minor_out, major_out, ex, ey, kind, degree, offset, w_out,
+            agent_out, total, n_listed)
+
+
 class Kernels(NamedTuple):
     """The jitted functions of this module, by name."""
 
@@ -492,6 +562,7 @@ class Kernels(NamedTuple):
     list_anisotropic: Callable[..., int]
     accumulate: Callable[..., int]
     series_limits: Callable[..., np.ndarray]
+    pair_table: Callable[..., tuple]
 
 
 _KERNELS: Optional[Kernels] = None
@@ -499,7 +570,8 @@ _KERNELS: Optional[Kernels] = None
 
 def _jit(cache: bool) -> Kernels:
     jit = numba.njit(cache=cache, nogil=True, fastmath=False)
-    return Kernels(jit(_bin_rows), jit(_near_pairs), jit(_list_anisotropic), jit(_accumulate), jit(_series_limits))
+    return Kernels(jit(_bin_rows), jit(_near_pairs), jit(_list_anisotropic), jit(_accumulate), jit(_series_limits),
+                   jit(_pair_table))
 
 
 def _warm_up(kernels: Kernels) -> None:
@@ -518,6 +590,10 @@ def _warm_up(kernels: Kernels) -> None:
     kind = np.array([SERIES, HERMITE, ANISOTROPIC], dtype=np.int64)
     kinds = (kind, np.array([ANISOTROPIC_SERIES, HERMITE, ANISOTROPIC], dtype=np.int64))
     limits = kernels.series_limits(1e-10, 8)
+    for dtype in (np.float32, np.float64):
+        kernels.pair_table(np.tile(np.eye(2, dtype=dtype), (2, 1, 1, 1)), np.full(2, 0.5, dtype=dtype),
+                           np.full(2, 0.5, dtype=dtype), np.zeros(2, dtype=np.int64), 6.0, 1e-6, 1e-8, 100.0, limits,
+                           8, np.array([24.0, 16.0]))
     degree = np.array([int(np.searchsorted(limits, 0.5)), 0, 0], dtype=np.int64)
     offset = np.zeros(n_q, dtype=np.int64)
     coef = np.empty(int(degree[0]) + 1)
