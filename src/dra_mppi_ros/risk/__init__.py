@@ -26,7 +26,8 @@ T = 20, 4–12 pedestrians); costs are one CPU thread of the development machine
   joint CP moves by < 1e-9; :func:`.exact.cull_sigmas`); on CPUs with numba the rest runs in a compiled
   kernel (:mod:`.exact_kernel`: series for both kinds of mode, ~1e-10 per entry) — 6–13 % of the
   entries survive in a 48 × 4-mode crowd.
-  Cost ~3 ms for 12 isotropic agents, ~5–6 ms for 8 agents × 4 modes, 5–15 ms when anisotropic.
+  Cost with numba 0.35–0.5 ms for 4–12 agents, ~0.7 ms for 8 agents × 4 modes, 0.5–1.0 ms when anisotropic
+  (2026-12-19); the torch path (CUDA tensors, or no numba) takes several times that on a CPU.
 - ``monte_carlo`` — the paper's estimator exactly (rectangle per step, N_mc uniform points drawn once,
   P_joint = 1 − Π(1 − p) on *densities*, P̂ = π r² / N_in Σ P_joint 1[in disc]) with a sorted
   band/cell structure instead of the dense K × N_mc mask (:mod:`.monte_carlo`, which also documents
