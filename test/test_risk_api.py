@@ -131,32 +131,38 @@ def test_cuda_matches_cpu(method):
 
 
 def test_cpu_checks_in_numpy_match_the_torch_checks(monkeypatch):
-    """prepare_inputs checks CPU mixtures in numpy: the same tensors (bit for bit) and the same errors as the torch
-    checks, for tensors and arrays, float32 and float64, zero-weight padding, a float or per-agent radius."""
+    """One set of mixture checks, run in numpy for CPU inputs and in torch otherwise: the same values (bit for
+    bit) and the same errors either way, for tensors and arrays, float32 and float64, zero-weight padding, a float
+    or per-agent radius; prepare_inputs on the CPU takes numpy."""
     from dra_mppi_ros.risk import inputs as risk_inputs
 
-    calls = []
-    numpy_checks = risk_inputs._prepare_mixture_numpy
-    monkeypatch.setattr(risk_inputs, "_prepare_mixture_numpy", lambda *a: calls.append(1) or numpy_checks(*a))
+    libs = []
+    checked = risk_inputs._checked_mixture
+    monkeypatch.setattr(risk_inputs, "_checked_mixture", lambda *a: libs.append(a[-1]) or checked(*a))
     rng = np.random.default_rng(12)
-    cpu = torch.device("cpu")
     means = rng.normal(size=(5, 3, 4, 2))
     root = rng.normal(size=(5, 3, 4, 2, 2)) * 0.3
     covs = root @ np.swapaxes(root, -1, -2) + 1e-3 * np.eye(2)
     weights = rng.uniform(0.1, 1.0, (5, 3))
     weights[1, 2] = 0.0
     means[1, 2] = np.nan  # padding: ignored
-    pos = torch.as_tensor(rng.normal(size=(7, 4, 2)), dtype=torch.float32)
-    cases = [(means, covs, weights, 0.6), (torch.as_tensor(means, dtype=torch.float32),
-                                            torch.as_tensor(covs, dtype=torch.float32),
-                                            torch.as_tensor(weights, dtype=torch.float32), torch.full((5,), 0.55))]
-    for mu, cov, w, radius in cases:
-        for dtype in (torch.float32, torch.float64):
-            got = risk_inputs._prepare_mixture(pos, mu, cov, w, radius, 4, cpu, dtype)
-            want = risk_inputs._prepare_mixture_torch(pos, mu, cov, w, radius, 4, cpu, dtype)
+    pos = rng.normal(size=(7, 4, 2)).astype(np.float32)
+
+    def both(mu, cov, w, radius):
+        """The checks on numpy arrays and on torch tensors of the same values: (numpy out, torch out)."""
+        rad = np.asarray(radius, dtype=cov.dtype).reshape(-1)
+        got = checked(pos, mu, cov, w, rad, 4, np)
+        tensors = [torch.from_numpy(np.ascontiguousarray(x)) for x in (pos, mu, cov, w, rad)]
+        want = checked(*tensors, 4, torch)
+        return got, want
+
+    for dtype in (np.float32, np.float64):
+        for radius in (0.6, np.full(5, 0.55)):
+            got, want = both(means.astype(dtype), covs.astype(dtype), weights.astype(dtype), radius)
             assert got[-1] == want[-1]
             for a, b in zip(got[:-1], want[:-1]):
-                assert a.dtype == b.dtype and torch.equal(a, b)
+                b = b.numpy()
+                assert a.dtype == b.dtype and np.array_equal(a, b)
     bad_cov = covs.copy()
     bad_cov[0, 0, 0] = [[1.0, 2.0], [2.0, 1.0]]
     bad_mu = means.copy()
@@ -165,9 +171,17 @@ def test_cpu_checks_in_numpy_match_the_torch_checks(monkeypatch):
                                (means, covs, -weights, 0.6), (means, covs, weights, 0.0),
                                (means[:, :, :3], covs, weights, 0.6), (means, covs, weights, np.ones(4))):
         messages = []
-        for prepare in (risk_inputs._prepare_mixture, risk_inputs._prepare_mixture_torch):
+        for lib in (np, torch):
+            args = (pos, mu, cov, w, np.asarray(radius, dtype=float).reshape(-1))
+            if lib is torch:
+                args = tuple(torch.from_numpy(np.ascontiguousarray(x)) for x in args)
             with pytest.raises(RiskInputError) as caught:
-                prepare(pos, mu, cov, w, radius, 4, cpu, torch.float32)
+                checked(*args, 4, lib)
             messages.append(str(caught.value))
         assert messages[0] == messages[1]
-    assert len(calls) == 4 + 6  # every CPU call above took the numpy checks
+    libs.clear()
+    prepare_inputs = risk_inputs.prepare_inputs
+    prepare_inputs(torch.from_numpy(pos), means, covs, weights, 0.6, torch.device("cpu"), torch.float32)
+    prepare_inputs(torch.from_numpy(pos), torch.as_tensor(means), torch.as_tensor(covs), torch.as_tensor(weights),
+                   torch.full((5,), 0.6), torch.device("cpu"), torch.float32)
+    assert libs == [np, np]

@@ -322,7 +322,7 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
                 base = offset[g]
                 n = degree[g]
                 if not filled[g]:
-                    _FILL_TAILS(y[g], n, coef, base)
+                    _FILL_SERIES(y[g], n, coef, base, False)
                     filled[g] = True
                 # Ruben's series: P = Σ_k c_k P(k+1, y₁) with 2k c_k = S_k + δ₂²(1−ρ) T_k + δ₁² c_{k−1},
                 # S_k = Σ_{j<k} ρ^{k−j} c_j, T_k = Σ_{j<k} (k−j) ρ^{k−j−1} c_j (O(1) per term), ρ = 1 − σ₁²/σ₂².
@@ -380,7 +380,7 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
                 base = offset[g]
                 n = degree[g]
                 if not filled[g]:  # first rollout within reach of this pair (the table is kept per prediction)
-                    _FILL_SERIES(y[g], n, coef, base)
+                    _FILL_SERIES(y[g], n, coef, base, True)
                     filled[g] = True
                 top = coef[base + n]
                 for e in range(n_buf):
@@ -450,9 +450,10 @@ def _series_limits(tolerance, max_degree):  # pragma: no cover - compiled
     return limits
 
 
-def _fill_series(value, n, coef, base):  # pragma: no cover - compiled (inlined)
-    """``coef[base + m]`` = P(m+1, y) yᵐ / m! = Pr(Pois(y) ≥ m+1) yᵐ / m! for m = 0 .. n, y = ``value`` (the
-    Poisson pmf by its recursion p_m = p_{m−1} y / m; yᵐ / m! likewise)."""
+def _fill_series(value, n, coef, base, scaled):  # pragma: no cover - compiled (inlined)
+    """``coef[base + m]`` for m = 0 .. n, y = ``value``: P(m+1, y) = Pr(Pois(y) ≥ m+1), times yᵐ / m! when
+    ``scaled`` (the isotropic series' Horner coefficients; Ruben's series uses the plain tails). The Poisson pmf
+    by its recursion p_m = p_{m−1} y / m; yᵐ / m! likewise."""
     pmf = math.exp(-value)
     cdf = pmf
     power = 1.0
@@ -461,26 +462,13 @@ def _fill_series(value, n, coef, base):  # pragma: no cover - compiled (inlined)
     for m in range(1, n + 1):
         pmf *= value / m
         cdf += pmf
-        power *= value / m
+        if scaled:
+            power *= value / m
         tail = 1.0 - cdf
         coef[base + m] = (tail if tail > 0.0 else 0.0) * power
 
 
-def _fill_tails(value, n, coef, base):  # pragma: no cover - compiled (inlined)
-    """``coef[base + m]`` = P(m+1, y) = Pr(Pois(y) ≥ m+1) for m = 0 .. n, y = ``value`` (Ruben's series)."""
-    pmf = math.exp(-value)
-    cdf = pmf
-    tail = 1.0 - cdf
-    coef[base] = tail if tail > 0.0 else 0.0
-    for m in range(1, n + 1):
-        pmf *= value / m
-        cdf += pmf
-        tail = 1.0 - cdf
-        coef[base + m] = tail if tail > 0.0 else 0.0
-
-
 _POISSON_TAIL = numba.njit(cache=True)(_poisson_tail)
-_FILL_TAILS = numba.njit(inline="always", cache=True)(_fill_tails)
 _FILL_SERIES = numba.njit(inline="always", cache=True)(_fill_series)
 
 

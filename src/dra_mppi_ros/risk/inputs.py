@@ -78,9 +78,12 @@ def _as_tensor(value: Any, name: str, device: torch.device) -> torch.Tensor:
     return torch.from_numpy(array).to(device)
 
 
-def _check_finite(tensor: torch.Tensor, name: str) -> None:
-    if not bool(torch.isfinite(tensor).all()):
-        bad = torch.nonzero(~torch.isfinite(tensor))[0].tolist()
+def _check_finite(values: Union[np.ndarray, torch.Tensor], name: str) -> None:
+    """Raise naming ``name`` and the first bad index when ``values`` (an array or a tensor) holds NaN or inf."""
+    lib = np if isinstance(values, np.ndarray) else torch
+    finite = lib.isfinite(values)
+    if not bool(finite.all()):
+        bad = (np.argwhere(~finite) if lib is np else torch.nonzero(~finite))[0].tolist()
         raise RiskInputError("%s contains NaN or inf (first at index %s)" % (name, bad))
 
 
@@ -192,83 +195,39 @@ def _as_array(value: Any, name: str) -> Optional[np.ndarray]:
         raise RiskInputError("%s: cannot be read as a float array (%s)" % (name, error)) from None
 
 
-def _check_finite_array(array: np.ndarray, name: str) -> None:
-    finite = np.isfinite(array)
-    if not finite.all():
-        bad = np.argwhere(~finite)[0].tolist()
-        raise RiskInputError("%s contains NaN or inf (first at index %s)" % (name, bad))
-
-
 def _prepare_mixture(pos: torch.Tensor, means: ArrayLike, covariances: ArrayLike, weights: ArrayLike,
                      radius: Union[float, ArrayLike], steps: int, device: torch.device, dtype: torch.dtype):
     """The mixture's checks and conversions: ``(means float64 [Q, T, 2] absolute, covariances [Q, T, 2, 2],
     weights [Q], agent [Q], radius [N_o] (dtype), N_o)``; ``pos`` is checked for NaN / inf in turn.
 
-    On the CPU the checks run in numpy (the same arithmetic in the inputs' dtype, the same errors; a few µs per
-    operation instead of torch's ~10 µs on these small arrays); elsewhere, or for dtypes numpy lacks, in torch."""
+    One set of checks (:func:`_checked_mixture`), run in numpy on the CPU (a few µs per operation instead of
+    torch's ~10 µs on these small arrays; the same arithmetic in the inputs' dtype, so the same tensors and
+    errors), in torch elsewhere or for dtypes numpy lacks."""
     if device.type == "cpu" and pos.device.type == "cpu" and pos.dtype in _NUMPY_DTYPES:
         arrays = [_as_array(value, name) for value, name in ((means, "means"), (covariances, "covariances"),
                                                              (weights, "weights"))]
-        rad = radius if isinstance(radius, (int, float)) and not isinstance(radius, bool) else _as_array(radius,
-                                                                                                          "radius")
-        if all(a is not None for a in arrays) and rad is not None:
-            return _prepare_mixture_numpy(pos, arrays[0], arrays[1], arrays[2], rad, steps, dtype)
-    return _prepare_mixture_torch(pos, means, covariances, weights, radius, steps, device, dtype)
-
-
-def _prepare_mixture_numpy(pos: torch.Tensor, mu: np.ndarray, cov: np.ndarray, w: np.ndarray,
-                           radius: Union[float, np.ndarray], steps: int, dtype: torch.dtype):
-    """:func:`_prepare_mixture` on CPU arrays (see there)."""
-    if mu.ndim != 4 or mu.shape[-1] != 2:
-        raise RiskInputError("means must be [N_o, N_m, T, 2], got %s" % (tuple(mu.shape),))
-    n_o, n_m = int(mu.shape[0]), int(mu.shape[1])
-    if int(mu.shape[2]) != steps:
-        raise RiskInputError("means have %d steps but positions have %d" % (int(mu.shape[2]), steps))
-    if tuple(cov.shape) != (n_o, n_m, steps, 2, 2):
-        raise RiskInputError(
-            "covariances must be %s, got %s" % ((n_o, n_m, steps, 2, 2), tuple(cov.shape))
-        )
-    if tuple(w.shape) != (n_o, n_m):
-        raise RiskInputError("weights must be %s, got %s" % ((n_o, n_m), tuple(w.shape)))
-    rad = np.asarray(radius, dtype=np.float64 if isinstance(radius, (int, float)) else None).reshape(-1)
-    if rad.size == 1:
-        rad = np.full(n_o, rad[0], dtype=rad.dtype)
-    if rad.size != n_o:
-        raise RiskInputError("radius must be a float or [N_o=%d], got %d values" % (n_o, rad.size))
-    _check_finite_array(pos.detach().numpy(), "positions")
-    _check_finite_array(w, "weights")
-    _check_finite_array(rad, "radius")
-    if bool((w < 0).any()):
-        raise RiskInputError("weights must be non-negative")
-    if n_o and bool((rad <= 0).any()):
-        raise RiskInputError("radius must be positive")
-
-    active = w > 0
-    agent_index = np.broadcast_to(np.arange(n_o)[:, None], (n_o, n_m))[active]
-    mu_active = mu[active]
-    cov_active = cov[active]
-    _check_finite_array(mu_active, "means (modes with positive weight)")
-    _check_finite_array(cov_active, "covariances (modes with positive weight)")
-    cov_active = 0.5 * (cov_active + cov_active.swapaxes(-1, -2))
-    if cov_active.size:
-        a, b, c = cov_active[..., 0, 0], cov_active[..., 0, 1], cov_active[..., 1, 1]
-        scale = np.maximum(a + c, MIN_STD**2)
-        minor = 0.5 * (a + c) - np.sqrt((0.5 * (a - c)) ** 2 + b * b)
-        if bool((minor < -1e-6 * scale).any()) or bool((a < 0).any()) or bool((c < 0).any()):
-            raise RiskInputError("covariances must be positive semi-definite")
-    return (torch.from_numpy(np.ascontiguousarray(mu_active, dtype=np.float64)),
-            torch.from_numpy(np.ascontiguousarray(cov_active)).to(dtype),
-            torch.from_numpy(np.ascontiguousarray(w[active])).to(dtype),
-            torch.from_numpy(np.ascontiguousarray(agent_index, dtype=np.int64)),
-            torch.from_numpy(np.ascontiguousarray(rad)).to(dtype), n_o)
-
-
-def _prepare_mixture_torch(pos: torch.Tensor, means: ArrayLike, covariances: ArrayLike, weights: ArrayLike,
-                           radius: Union[float, ArrayLike], steps: int, device: torch.device, dtype: torch.dtype):
-    """:func:`_prepare_mixture` in torch (any device, any dtype)."""
+        plain = isinstance(radius, (int, float)) and not isinstance(radius, bool)
+        rad = np.array([float(radius)]) if plain else _as_array(radius, "radius")
+        if all(x is not None for x in arrays) and rad is not None:
+            mu_a, cov_a, w_a, agent, rad, n_o = _checked_mixture(pos.detach().numpy(), arrays[0], arrays[1],
+                                                                 arrays[2], rad.reshape(-1), steps, np)
+            return (torch.from_numpy(np.ascontiguousarray(mu_a, dtype=np.float64)),
+                    torch.from_numpy(np.ascontiguousarray(cov_a)).to(dtype),
+                    torch.from_numpy(np.ascontiguousarray(w_a)).to(dtype),
+                    torch.from_numpy(np.ascontiguousarray(agent, dtype=np.int64)),
+                    torch.from_numpy(np.ascontiguousarray(rad)).to(dtype), n_o)
     mu = _as_tensor(means, "means", device)
     cov = _as_tensor(covariances, "covariances", device)
     w = _as_tensor(weights, "weights", device)
+    rad = _as_tensor(radius, "radius", device).reshape(-1)
+    mu_a, cov_a, w_a, agent, rad, n_o = _checked_mixture(pos, mu, cov, w, rad, steps, torch)
+    return mu_a.to(torch.float64), cov_a.to(dtype), w_a.to(dtype), agent, rad.to(dtype), n_o
+
+
+def _checked_mixture(pos: Any, mu: Any, cov: Any, w: Any, rad: Any, steps: int, lib: Any):
+    """The mixture's checks on numpy arrays (``lib`` numpy) or tensors (``lib`` torch), in the inputs' dtype:
+    ``(means [Q, T, 2], covariances [Q, T, 2, 2] symmetrised, weights [Q], agent [Q], radius [N_o], N_o)`` of the
+    modes with positive weight; raises :class:`RiskInputError` naming the input."""
     if mu.ndim != 4 or mu.shape[-1] != 2:
         raise RiskInputError("means must be [N_o, N_m, T, 2], got %s" % (tuple(mu.shape),))
     n_o, n_m = int(mu.shape[0]), int(mu.shape[1])
@@ -280,11 +239,11 @@ def _prepare_mixture_torch(pos: torch.Tensor, means: ArrayLike, covariances: Arr
         )
     if tuple(w.shape) != (n_o, n_m):
         raise RiskInputError("weights must be %s, got %s" % ((n_o, n_m), tuple(w.shape)))
-    rad = _as_tensor(radius, "radius", device).reshape(-1)
-    if rad.numel() == 1:
-        rad = rad.expand(n_o)
-    if rad.numel() != n_o:
-        raise RiskInputError("radius must be a float or [N_o=%d], got %d values" % (n_o, rad.numel()))
+    count = int(rad.shape[0])
+    if count == 1:
+        rad = rad.expand(n_o) if lib is torch else np.full(n_o, rad[0], dtype=rad.dtype)
+    if count not in (1, n_o):
+        raise RiskInputError("radius must be a float or [N_o=%d], got %d values" % (n_o, count))
     _check_finite(pos, "positions")
     _check_finite(w, "weights")
     _check_finite(rad, "radius")
@@ -294,20 +253,20 @@ def _prepare_mixture_torch(pos: torch.Tensor, means: ArrayLike, covariances: Arr
         raise RiskInputError("radius must be positive")
 
     active = w > 0
-    agent_index = torch.arange(n_o, device=device)[:, None].expand(n_o, n_m)[active]
+    owner = lib.arange(n_o)[:, None]
+    agent_index = (owner.expand(n_o, n_m) if lib is torch else np.broadcast_to(owner, (n_o, n_m)))[active]
     mu_active = mu[active]
     cov_active = cov[active]
     _check_finite(mu_active, "means (modes with positive weight)")
     _check_finite(cov_active, "covariances (modes with positive weight)")
-    cov_active = 0.5 * (cov_active + cov_active.transpose(-1, -2))
-    if cov_active.numel():
+    cov_active = 0.5 * (cov_active + cov_active.swapaxes(-1, -2))
+    if cov_active.shape[0]:
         a, b, c = cov_active[..., 0, 0], cov_active[..., 0, 1], cov_active[..., 1, 1]
-        scale = (a + c).clamp_min(MIN_STD**2)
-        minor = 0.5 * (a + c) - torch.sqrt((0.5 * (a - c)) ** 2 + b * b)
+        scale = (a + c).clip(min=MIN_STD**2)
+        minor = 0.5 * (a + c) - lib.sqrt((0.5 * (a - c)) ** 2 + b * b)
         if bool((minor < -1e-6 * scale).any()) or bool((a < 0).any()) or bool((c < 0).any()):
             raise RiskInputError("covariances must be positive semi-definite")
-    return (mu_active.to(torch.float64), cov_active.to(dtype), w[active].to(dtype), agent_index, rad.to(dtype),
-            n_o)
+    return mu_active, cov_active, w[active], agent_index, rad, n_o
 
 
 def combine_agents(agent_probability: torch.Tensor) -> torch.Tensor:
