@@ -204,6 +204,22 @@ def _exp_neg(x):  # pragma: no cover - compiled (inlined)
 _EXP_NEG = numba.njit(inline="always", cache=True)(_exp_neg)
 
 
+def _scatter(values, columns, count, row, mark, stamp, cols, n_cols):  # pragma: no cover - compiled (inlined)
+    """Add ``values[:count]`` to the current agent's ``row`` at ``columns``, listing each rollout the agent touches
+    for the first time (``mark`` ≠ ``stamp``) in ``cols``; returns the new length of ``cols``."""
+    for e in range(count):
+        c = columns[e]
+        if mark[c] != stamp:
+            mark[c] = stamp
+            cols[n_cols] = c
+            n_cols += 1
+        row[c] += values[e]
+    return n_cols
+
+
+_SCATTER = numba.njit(inline="always", cache=True)(_scatter)
+
+
 def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, degree, offset, coef, filled,
                 y, var, inv_y, radius, ex, ey, s1, s2, sigmas, max_mu, h_node, h_weight, h_count, weight, agent, a_mass,
                 a_pair, a_col, n_a, joint, per_agent):  # pragma: no cover - compiled
@@ -354,13 +370,7 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
                         buf_acc[e] += c * tail
                 for e in range(n_buf):
                     buf_acc[e] *= w
-                for e in range(n_buf):
-                    c = buf_col[e]
-                    if mark[c] != stamp:
-                        mark[c] = stamp
-                        cols[n_cols] = c
-                        n_cols += 1
-                    row[c] += buf_acc[e]
+                n_cols = _SCATTER(buf_acc, buf_col, n_buf, row, mark, stamp, cols, n_cols)
                 p += 1
                 continue
             for j in range(j0, j1):
@@ -409,13 +419,7 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
                         chord = math.sqrt(rest if rest > 0.0 else 0.0) * inv
                         total += 0.5 * h_weight[h, node] * (math.erf(chord - scaled) + math.erf(chord + scaled))
                     buf_acc[e] = w * total
-            for e in range(n_buf):
-                c = buf_col[e]
-                if mark[c] != stamp:
-                    mark[c] = stamp
-                    cols[n_cols] = c
-                    n_cols += 1
-                row[c] += buf_acc[e]
+            n_cols = _SCATTER(buf_acc, buf_col, n_buf, row, mark, stamp, cols, n_cols)
             p += 1
         for k in range(k_total):
             v = 1.0 - survival[k]
