@@ -99,6 +99,8 @@ def cull_sigmas(num_agents: int, tolerance: float = CULL_TOLERANCE) -> float:
 
 
 _KERNEL_STATE: Dict[str, Any] = {}
+#: The smallest y of each Gauss–Hermite row of the compiled path (the rows of :data:`.disc_mass.HERMITE_NODES`).
+_HERMITE_MIN_Y = np.array([min_y for min_y, _ in disc_mass.HERMITE_NODES], dtype=np.float64)
 
 
 def _cpu_array(tensor: torch.Tensor) -> np.ndarray:
@@ -251,12 +253,11 @@ class ExactEstimator(RiskEstimator):
         if limits is None:
             limits = _KERNEL_STATE["series_limits"] = self._kernel.series_limits(COMPILED_SERIES_TOLERANCE,
                                                                                    COMPILED_MAX_DEGREE)
-        hermite_min_y = np.array([min_y for min_y, _ in disc_mass.HERMITE_NODES], dtype=np.float64)
         (r, var, y, inv_y, reach, minor_std, major_std, ex, ey, kind, degree, offset, weight, agent, total,
          listed) = self._kernel.pair_table(
             _cpu_array(inputs.covariances[pick]), _cpu_array(inputs.radius[pick]), _cpu_array(inputs.weights[pick]),
             np.ascontiguousarray(agent_of if perm is None else agent_of[perm], dtype=np.int64), float(sigmas),
-            ISOTROPY_TOLERANCE, MIN_STD**2, COMPILED_SERIES_MAX_Y, limits, COMPILED_MAX_DEGREE, hermite_min_y)
+            ISOTROPY_TOLERANCE, MIN_STD**2, COMPILED_SERIES_MAX_Y, limits, COMPILED_MAX_DEGREE, _HERMITE_MIN_Y)
         if bool((degree < 0).any()):
             raise RuntimeError("isotropic pairs left without a kernel (bucket table inconsistent)")
         # Series coefficients (isotropic: P(n+1, y) yⁿ / n!; anisotropic: P(n+1, y₁)) up to each pair's own degree,

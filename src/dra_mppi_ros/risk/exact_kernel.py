@@ -133,6 +133,25 @@ def _near_pairs(box, means, reach, near):  # pragma: no cover - compiled
     return count
 
 
+def _anisotropic_entry(ox, oy, ux, uy, r, a1, a2, sigmas, big2):  # pragma: no cover - compiled (inlined)
+    """The culling test of one anisotropic entry (see :func:`.exact.cull_sigmas`), branch-free so that a loop over
+    rollouts vectorises: the mean's offsets ``(m1, m2)`` from the disc on the minor / major axis (``(ux, uy)`` the
+    minor axis, ``(ox, oy)`` the disc centre relative to the mean, stds ``a1 ≤ a2``), and whether the entry is
+    kept: within the reach (d² < ``big2``), inside r + kσᵢ on both axes, and not beyond the half-plane bound with
+    the variance along the offset."""
+    d2 = ox * ox + oy * oy
+    m1 = -(ox * ux + oy * uy)
+    m2 = -(oy * ux - ox * uy)
+    rr = r * r
+    gap = math.sqrt(d2 if d2 > rr else rr) - r
+    inside = (d2 < big2) & (abs(m1) < r + sigmas * a1) & (abs(m2) < r + sigmas * a2)
+    plane = (d2 > rr) & (gap * gap * d2 >= sigmas * sigmas * (m1 * m1 * a1 * a1 + m2 * m2 * a2 * a2))
+    return m1, m2, inside and not plane
+
+
+_ANISOTROPIC_ENTRY = numba.njit(inline="always", cache=True)(_anisotropic_entry)
+
+
 def _list_anisotropic(xs, order, ys, starts, low, scale, near, n_near, means, reach, kind, radius, ex, ey, s1, s2,
                       sigmas, a_m1, a_m2, a_pair, a_col):  # pragma: no cover - compiled
     """List the surviving entries of the anisotropic pairs among ``near[:n_near]``: offsets ``a_m1``, ``a_m2`` of
@@ -153,22 +172,12 @@ def _list_anisotropic(xs, order, ys, starts, low, scale, near, n_near, means, re
         cx, cy = means[i, t, 0], means[i, t, 1]
         r = radius[g]
         a1, a2 = s1[g], s2[g]
-        lim1, lim2 = r + sigmas * a1, r + sigmas * a2
+        ux, uy = ex[g], ey[g]
         j0, j1 = _WINDOW(starts[t], low[t], scale[t], cx - big, cx + big)
         for j in range(j0, j1):
-            ox = xs[t, j] - cx
-            oy = ys[t, j] - cy
-            d2 = ox * ox + oy * oy
-            if d2 >= big2:
+            m1, m2, keep = _ANISOTROPIC_ENTRY(xs[t, j] - cx, ys[t, j] - cy, ux, uy, r, a1, a2, sigmas, big2)
+            if not keep:
                 continue
-            m1 = -(ox * ex[g] + oy * ey[g])
-            m2 = -(oy * ex[g] - ox * ey[g])
-            if abs(m1) >= lim1 or abs(m2) >= lim2:
-                continue
-            if d2 > r * r:  # the half-plane bound with the variance along the offset
-                gap = math.sqrt(d2) - r
-                if gap * gap * d2 >= sigmas * sigmas * (m1 * m1 * a1 * a1 + m2 * m2 * a2 * a2):
-                    continue
             a_m1[count] = m1
             a_m2[count] = m2
             a_pair[count] = g
@@ -307,25 +316,14 @@ def _accumulate(xs, order, ys, starts, low, scale, near, n_near, means, reach, k
             if kd == ANISOTROPIC_SERIES:
                 r = radius[g]
                 a1, a2 = s1[g], s2[g]
-                lim1, lim2 = r + sigmas * a1, r + sigmas * a2
                 ux, uy = ex[g], ey[g]
                 inv1, inv2 = 1.0 / (a1 * a1), 1.0 / (a2 * a2)
-                rr = r * r
-                kk = sigmas * sigmas
-                aa1, aa2 = a1 * a1, a2 * a2
-                for j in range(j0, j1):  # the culling tests of _list_anisotropic, branch-free (vectorises)
+                for j in range(j0, j1):  # the culling test over the window (vectorises), then compressed
                     q = j - j0
-                    ox = xrow[j] - cx
-                    oy = yrow[j] - cy
-                    d2 = ox * ox + oy * oy
-                    m1 = -(ox * ux + oy * uy)
-                    m2 = -(oy * ux - ox * uy)
-                    gap = math.sqrt(d2 if d2 > rr else rr) - r
-                    inside = (d2 < big2) & (abs(m1) < lim1) & (abs(m2) < lim2)
-                    plane = (d2 > rr) & (gap * gap * d2 >= kk * (m1 * m1 * aa1 + m2 * m2 * aa2))
+                    m1, m2, keep = _ANISOTROPIC_ENTRY(xrow[j] - cx, yrow[j] - cy, ux, uy, r, a1, a2, sigmas, big2)
                     win_a[q] = m1 * m1 * inv1
                     win_b[q] = m2 * m2 * inv2
-                    win_k[q] = 1 if inside and not plane else 0
+                    win_k[q] = 1 if keep else 0
                 for q in range(j1 - j0):
                     buf_mu[n_buf] = win_a[q]  # δ₁²
                     buf_nu[n_buf] = win_b[q]  # δ₂²
