@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from typing import Any, Callable, Dict, Optional
 
+import numpy as np
+
 _STATE: Dict[str, Any] = {}
 
 
@@ -50,21 +52,20 @@ def compiled_rollout() -> Optional[Callable[..., None]]:
     if "kernel" not in _STATE:
         try:
             import numba
-            import numpy as np
 
             try:
                 kernel = numba.njit(cache=True, nogil=True)(_rollout)
-                _warm_up(kernel, np)
+                _warm_up(kernel)
             except (RuntimeError, OSError):
                 kernel = numba.njit(cache=False, nogil=True)(_rollout)
-                _warm_up(kernel, np)
+                _warm_up(kernel)
             _STATE["kernel"] = kernel
         except Exception:  # ImportError, or any numba compilation failure: the torch path runs
             _STATE["kernel"] = None
     return _STATE["kernel"]
 
 
-def _warm_up(kernel: Callable[..., None], np: Any) -> None:
+def _warm_up(kernel: Callable[..., None]) -> None:
     """Compile for the planner's dtypes (float32 and float64 controls and outputs)."""
     for dtype in (np.float32, np.float64):
         start = np.zeros(1, dtype=dtype)
