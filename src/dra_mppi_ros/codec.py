@@ -85,9 +85,14 @@ class MessageCodec:
         self._class = message_class
         self._time = time
         self._array = array
+        self._classes: Dict[str, Any] = {}  # ROS name -> class, resolved once (tens of thousands of messages a run)
 
-    def _new(self, name: str, **fields: Any) -> Any:
-        return self._class(name)(**fields)
+    def _type(self, name: str) -> Any:
+        """The backend's class of ROS type ``name`` (looked up once per codec)."""
+        cls = self._classes.get(name)
+        if cls is None:
+            cls = self._classes[name] = self._class(name)
+        return cls
 
     def _floats(self, values: Any, size: int = -1) -> Any:
         return self._array(np.asarray(values, dtype=np.float64).reshape(size).copy())
@@ -101,58 +106,56 @@ class MessageCodec:
         return self._time(ns // 1_000_000_000, ns % 1_000_000_000)
 
     def header(self, t: float, frame_id: str, seq: int = 0) -> Any:
-        return self._new("std_msgs/Header", seq=seq, stamp=self.time(t), frame_id=frame_id)
+        return self._type("std_msgs/Header")(seq=seq, stamp=self.time(t), frame_id=frame_id)
 
     def vector3(self, x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Any:
-        return self._new("geometry_msgs/Vector3", x=float(x), y=float(y), z=float(z))
+        return self._type("geometry_msgs/Vector3")(x=float(x), y=float(y), z=float(z))
 
     def yaw_quaternion(self, yaw: float) -> Any:
-        return self._new("geometry_msgs/Quaternion", x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+        return self._type("geometry_msgs/Quaternion")(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
 
     def pose(self, x: float, y: float, yaw: float = 0.0) -> Any:
-        point = self._new("geometry_msgs/Point", x=float(x), y=float(y), z=0.0)
-        return self._new("geometry_msgs/Pose", position=point, orientation=self.yaw_quaternion(yaw))
+        point = self._type("geometry_msgs/Point")(x=float(x), y=float(y), z=0.0)
+        return self._type("geometry_msgs/Pose")(position=point, orientation=self.yaw_quaternion(yaw))
 
     def twist(self, vx: float = 0.0, vy: float = 0.0, wz: float = 0.0) -> Any:
-        return self._new("geometry_msgs/Twist", linear=self.vector3(vx, vy), angular=self.vector3(0.0, 0.0, wz))
+        return self._type("geometry_msgs/Twist")(linear=self.vector3(vx, vy), angular=self.vector3(0.0, 0.0, wz))
 
     def cmd_vel(self, v: float, omega: float) -> Any:
         """The velocity set-point (v m/s forward, omega rad/s) as a ``geometry_msgs/Twist``."""
         return self.twist(v, 0.0, omega)
 
     def string(self, text: str) -> Any:
-        return self._new("std_msgs/String", data=text)
+        return self._type("std_msgs/String")(data=text)
 
     # -- robot ------------------------------------------------------------------------------------
     def odometry(self, t: float, state: Sequence[float], frame_id: str = "odom",
                  child_frame_id: str = "base_link") -> Any:
         """``state`` = [x, y, yaw, v, omega] -> Odometry; twist in the body frame (REP 103), zero covariances."""
         x, y, yaw, v, w = (float(s) for s in state[:5])
-        return self._new(
-            "nav_msgs/Odometry",
+        return self._type("nav_msgs/Odometry")(
             header=self.header(t, frame_id),
             child_frame_id=child_frame_id,
-            pose=self._new("geometry_msgs/PoseWithCovariance", pose=self.pose(x, y, yaw),
-                           covariance=self._floats(np.zeros(36))),
-            twist=self._new("geometry_msgs/TwistWithCovariance", twist=self.twist(v, 0.0, w),
-                            covariance=self._floats(np.zeros(36))),
+            pose=self._type("geometry_msgs/PoseWithCovariance")(pose=self.pose(x, y, yaw),
+                                                                covariance=self._floats(np.zeros(36))),
+            twist=self._type("geometry_msgs/TwistWithCovariance")(twist=self.twist(v, 0.0, w),
+                                                                  covariance=self._floats(np.zeros(36))),
         )
 
     def transform(self, t: float, state: Sequence[float], frame_id: str = "odom",
                   child_frame_id: str = "base_link") -> Any:
         """The ``frame_id`` -> ``child_frame_id`` transform of a robot state [>=3] (x, y, yaw)."""
         x, y, yaw = (float(s) for s in state[:3])
-        return self._new(
-            "geometry_msgs/TransformStamped",
+        return self._type("geometry_msgs/TransformStamped")(
             header=self.header(t, frame_id),
             child_frame_id=child_frame_id,
-            transform=self._new("geometry_msgs/Transform", translation=self.vector3(x, y, 0.0),
-                                rotation=self.yaw_quaternion(yaw)),
+            transform=self._type("geometry_msgs/Transform")(translation=self.vector3(x, y, 0.0),
+                                                            rotation=self.yaw_quaternion(yaw)),
         )
 
     def tf_message(self, t: float, state: Sequence[float], frame_id: str = "odom",
                    child_frame_id: str = "base_link") -> Any:
-        return self._new("tf2_msgs/TFMessage", transforms=[self.transform(t, state, frame_id, child_frame_id)])
+        return self._type("tf2_msgs/TFMessage")(transforms=[self.transform(t, state, frame_id, child_frame_id)])
 
     # -- pedestrians ------------------------------------------------------------------------------
     def agent(self, state: Any) -> Any:
@@ -160,8 +163,7 @@ class MessageCodec:
         vel = state.velocity
         pcov = state.position_covariance if state.position_covariance is not None else np.zeros(4)
         vcov = state.velocity_covariance if state.velocity_covariance is not None else np.zeros(4)
-        return self._new(
-            "dra_mppi_ros/Agent",
+        return self._type("dra_mppi_ros/Agent")(
             id=int(state.id),
             type=state.type or "",
             pose=self.pose(state.position[0], state.position[1], velocity_yaw(vel)),
@@ -172,20 +174,19 @@ class MessageCodec:
         )
 
     def agent_array(self, snapshot: AgentSnapshot) -> Any:
-        return self._new("dra_mppi_ros/AgentArray", header=self.header(snapshot.stamp, snapshot.frame_id),
-                         agents=[self.agent(a) for a in snapshot.agents])
+        return self._type("dra_mppi_ros/AgentArray")(header=self.header(snapshot.stamp, snapshot.frame_id),
+                                                     agents=[self.agent(a) for a in snapshot.agents])
 
     def pose_array(self, t: float, positions: np.ndarray, frame_id: str = "odom") -> Any:
         """Unlabelled detections ``positions`` [N, 2] -> PoseArray (identity orientations)."""
         poses = [self.pose(p[0], p[1]) for p in np.asarray(positions, dtype=float).reshape(-1, 2)]
-        return self._new("geometry_msgs/PoseArray", header=self.header(t, frame_id), poses=poses)
+        return self._type("geometry_msgs/PoseArray")(header=self.header(t, frame_id), poses=poses)
 
     # -- predictions ------------------------------------------------------------------------------
     def prediction_array(self, prediction: MixturePrediction) -> Any:
         steps = prediction.horizon
         items = [
-            self._new(
-                "dra_mppi_ros/Prediction",
+            self._type("dra_mppi_ros/Prediction")(
                 id=int(prediction.ids[o]),
                 radius=float(prediction.radii[o]),
                 dt=float(prediction.dt),
@@ -196,27 +197,29 @@ class MessageCodec:
             )
             for o in range(prediction.num_agents)
         ]
-        return self._new("dra_mppi_ros/PredictionArray", header=self.header(prediction.stamp, prediction.frame_id),
-                         predictions=items)
+        return self._type("dra_mppi_ros/PredictionArray")(
+            header=self.header(prediction.stamp, prediction.frame_id), predictions=items)
 
     # -- planner ----------------------------------------------------------------------------------
     def planner_status(self, t: float, fields: Mapping[str, Any], frame_id: str = "odom") -> Any:
         """``fields`` holds PlannerStatus fields by name (``status`` as a code or a name); missing ones neutral."""
         cmd = fields.get("command", (0.0, 0.0))
-        return self._new("dra_mppi_ros/PlannerStatus", header=self.header(t, frame_id),
-                         command=self.twist(cmd[0], 0.0, cmd[1]), **planner_status_values(fields))
+        return self._type("dra_mppi_ros/PlannerStatus")(header=self.header(t, frame_id),
+                                                        command=self.twist(cmd[0], 0.0, cmd[1]),
+                                                        **planner_status_values(fields))
 
     def path(self, t: float, states: np.ndarray, frame_id: str = "odom") -> Any:
         """``states`` [N, >=3] (x, y, yaw columns) -> nav_msgs/Path (pose i has header seq i)."""
-        poses = [self._new("geometry_msgs/PoseStamped", header=self.header(t, frame_id, seq=i), pose=self.pose(*s[:3]))
+        pose_stamped = self._type("geometry_msgs/PoseStamped")
+        poses = [pose_stamped(header=self.header(t, frame_id, seq=i), pose=self.pose(*s[:3]))
                  for i, s in enumerate(np.asarray(states, dtype=float))]
-        return self._new("nav_msgs/Path", header=self.header(t, frame_id), poses=poses)
+        return self._type("nav_msgs/Path")(header=self.header(t, frame_id), poses=poses)
 
     def reference_path(self, t: float, points: np.ndarray, frame_id: str = "odom") -> Any:
         """A reference polyline ``points`` [N, 2] -> nav_msgs/Path, each pose heading along its segment."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         if points.shape[0] == 0:
-            return self._new("nav_msgs/Path", header=self.header(t, frame_id), poses=[])
+            return self._type("nav_msgs/Path")(header=self.header(t, frame_id), poses=[])
         deltas = np.diff(points, axis=0)
         yaw = np.arctan2(deltas[:, 1], deltas[:, 0]) if len(deltas) else np.zeros(0)
         yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
