@@ -8,7 +8,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 from dra_mppi_ros.evaluation.aggregate import GroupSummary, Statistic
 from dra_mppi_ros.evaluation.calibration import COVERAGE_LEVELS
@@ -87,8 +87,9 @@ def paper_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
     return rows
 
 
-def detail_rows(summaries: Sequence[GroupSummary], personal_space: float) -> List[List[str]]:
-    return [[
+def detail_rows(summaries: Sequence[GroupSummary], personal_space: float,
+                scenario_column: bool = False) -> List[List[str]]:
+    return [([s.scenario or "-"] if scenario_column else []) + [
         s.model, str(s.pedestrians), method_label(s.planner), str(s.runs), str(s.reached_goal),
         _percent(s.collision_rate), _percent(s.timeout_rate), str(s.incomplete),
         mean_std(s.min_clearance, 2), mean_std(s.time_near_pedestrians, 2), mean_std(s.path_length, 2),
@@ -96,10 +97,31 @@ def detail_rows(summaries: Sequence[GroupSummary], personal_space: float) -> Lis
     ] for s in summaries]
 
 
-def detail_header(personal_space: float) -> List[str]:
-    return ["Model", "# Pedestrians", "Method", "Runs", "Reached goal", "Collisions (%)", "Timeouts (%)",
-            "Incomplete", "Min clearance [m]", "Time < %g m [s]" % personal_space, "Path length [m]",
-            "Mean jerk [m/s^3]"]
+def detail_header(personal_space: float, scenario_column: bool = False) -> List[str]:
+    return (["Scenario"] if scenario_column else []) + [
+        "Model", "# Pedestrians", "Method", "Runs", "Reached goal", "Collisions (%)", "Timeouts (%)",
+        "Incomplete", "Min clearance [m]", "Time < %g m [s]" % personal_space, "Path length [m]",
+        "Mean jerk [m/s^3]"]
+
+
+FREE_RUN_COLUMNS = ("Scenario", "Free run", "Method", "Runs", "Outcome", "Task Duration [s]", "Velocity [m/s]",
+                    "Path length [m]")
+
+
+def free_run_rows(pairs: Sequence[Tuple[str, Optional[GroupSummary]]]) -> List[List[str]]:
+    """Rows of :data:`FREE_RUN_COLUMNS`: ``(scenario, its free run's summary or None)``; the outcome is
+    ``success`` / ``collision`` / ``timeout`` / ``incomplete`` counts of the group, or ``missing``."""
+    rows = []
+    for scenario, s in pairs:
+        if s is None:
+            rows.append([scenario, "-", "-", "0", "missing", "-", "-", "-"])
+            continue
+        outcomes = [(s.successes, "success"), (s.collisions, "collision"), (s.timeouts, "timeout"),
+                    (s.incomplete, "incomplete")]
+        outcome = ", ".join("%d %s" % (n, name) if s.runs > 1 else name for n, name in outcomes if n) or "-"
+        rows.append([scenario, s.scenario, method_label(s.planner), str(s.runs), outcome,
+                     mean_std(s.task_duration, 2), mean_std(s.velocity, 2), mean_std(s.path_length, 2)])
+    return rows
 
 
 STATISTICS_COLUMNS = (
@@ -170,21 +192,28 @@ def markdown_report(
     errors: Sequence[RunScore] = (),
     personal_space: float = 1.2,
     heading_level: int = 2,
+    table_summaries: Optional[Sequence[GroupSummary]] = None,
+    scenario_column: bool = False,
 ) -> str:
-    """Tables I/II (one per pedestrian model present), the detail table and the error rows, as markdown."""
+    """Tables I/II (one per pedestrian model present), the detail table and the error rows, as markdown.
+
+    ``table_summaries``: the rows of Tables I/II (default: ``summaries``; the campaign gives the paper's
+    scenarios only, the other tables cover every scenario); ``scenario_column``: the detail table names each
+    row's scenario (several scenarios share a model and pedestrian count)."""
     hashes = "#" * heading_level
     parts = []
     models = []
-    for s in summaries:
+    tables = summaries if table_summaries is None else table_summaries
+    for s in tables:
         if s.model not in models:
             models.append(s.model)
     for model in models:
-        block = [s for s in summaries if s.model == model]
+        block = [s for s in tables if s.model == model]
         parts.append("%s %s\n\n%s" % (hashes, MODEL_TITLES.get(model, "Pedestrian model: %s" % model),
                                       markdown_table(PAPER_COLUMNS, paper_rows(block))))
     if summaries:
-        parts.append("%s Details\n\n%s" % (hashes, markdown_table(detail_header(personal_space),
-                                                                  detail_rows(summaries, personal_space))))
+        parts.append("%s Details\n\n%s" % (hashes, markdown_table(
+            detail_header(personal_space, scenario_column), detail_rows(summaries, personal_space, scenario_column))))
         parts.append("%s Statistics\n\n%s\n\n%s" % (hashes, STATISTICS_NOTE,
                                                     markdown_table(STATISTICS_COLUMNS, statistics_rows(summaries))))
         parts.append("%s Forecast calibration\n\n%s\n\n%s" % (hashes, CALIBRATION_NOTE, markdown_table(

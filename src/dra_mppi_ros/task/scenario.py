@@ -183,6 +183,10 @@ def check_task(values: Dict[str, Any]) -> None:
                 )
 
 
+#: Name suffix of a scenario's free run (:meth:`Scenario.without_pedestrians`).
+FREE_RUN_SUFFIX = "_free"
+
+
 @dataclass
 class Scenario:
     """A validated scenario. ``data`` is the full validated mapping (what goes on ``/scenario``)."""
@@ -221,6 +225,16 @@ class Scenario:
         """A copy whose ``run`` section holds ``fields`` (planner, seed, index, ...)."""
         data = copy.deepcopy(self.data)
         data["run"] = dict(data.get("run") or {}, **fields)
+        return Scenario(data)
+
+    def without_pedestrians(self, suffix: str = FREE_RUN_SUFFIX) -> Scenario:
+        """The free run of this scenario: a copy with ``pedestrians.count`` 0, named ``<name><suffix>`` (so its
+        bags and scores never join the crowded scenario's), everything else (corridor, robot, timeout, planner
+        overrides) unchanged. The reference of the campaign's duration targets."""
+        data = copy.deepcopy(self.data)
+        data["name"] = self.name + suffix
+        data["pedestrians"]["count"] = 0
+        data["description"] = "free run of %s (no pedestrians)" % self.name
         return Scenario(data)
 
     # ---- typed sections (built from ``data`` on each access, so they always show what it holds) ----------
