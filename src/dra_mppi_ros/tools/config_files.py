@@ -3,8 +3,8 @@
 Each default file (``config/planner.yaml``, ...) is :func:`~dra_mppi_ros.configuration.render.render_yaml` of
 its schema under a header saying what the file is for: the schema is the one place a default, a doc or a range
 is written. ``scripts/write_configs`` rewrites the files, ``scripts/write_configs --check`` names those that
-differ (a test fails on them). Files of overrides (``planner_paper.yaml``, ``experiments_stress.yaml``,
-``scenarios/*.yaml``) are written by hand and are not listed.
+differ (a test fails on them). Files of overrides (``planner_paper.yaml``, ``scenarios/*.yaml``) are
+written by hand and are not listed.
 
 Schemas are named as ``module:ATTRIBUTE`` and imported when a file is rendered: the schemas live with the code
 that uses them, one of them with an app (the campaign's ``EXPERIMENTS_SCHEMA``), which is why this registry is
@@ -72,13 +72,16 @@ simulator's force factors, Helbing & Molnar, Phys. Rev. E 51 (1995), Moussaid et
 Offline bag scoring (dra_mppi_ros.evaluation), validated by SCORING_SCHEMA.
 The scenario itself (radii, goal, timeout) comes from each bag's /scenario message."""),
     ConfigFile("experiments.yaml", "dra_mppi_ros.experiments.campaign:EXPERIMENTS_SCHEMA", """\
-The paper's comparison (Tables I and II) reproduced by scripts/run_paper_experiments (make experiments).
-Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign). Paths relative to the working
-directory, except scenarios and planner_config, which are looked up in config/ when not found there.
-The stress suite and the open-space scenarios are a second campaign, config/experiments_stress.yaml
-(30 runs per cell, the four planners, seeds 20000+), so that this one stays the paper's and `make experiments`
-stays feasible:
-  make experiments ARGS="--config config/experiments_stress.yaml"
+One campaign, scripts/run_paper_experiments (make experiments), one report (RESULTS.md): the paper's part
+(scenarios x planners x runs: Tables I and II), the stress part (stress_scenarios x stress_planners x stress_runs:
+the stress suite and open space) and one DRA-MPPI run per scenario without pedestrians (free_runs: the reference
+of the duration targets), all in one pool interleaved by run index, one --skip-existing resume, one scoring pass.
+Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign); the targets' thresholds are in
+dra_mppi_ros.evaluation.targets. Paths relative to the working directory, except scenarios, stress_scenarios and
+planner_config, which are looked up in config/ when not found there.
+Time on this 2-core machine (2 processes): 1600 + 2000 + 14 runs, about 1.7 h of runs (1-2.3 h with the MPPI
+planners' 1.4-4.7 s per run by scenario) and ~27 min of scoring, ~2.1 h in all: more than an hour.
+--quick (20 runs per cell, both parts): ~26 min; --no-stress (the paper's part): ~1 h; --stress-only: ~1.1 h.
 """),
 )
 
