@@ -1,4 +1,5 @@
-"""Multi-target pedestrian tracker: one constant-velocity Kalman filter (filterpy) per pedestrian.
+"""Multi-target pedestrian tracker: one constant-velocity Kalman filter per pedestrian (filterpy's equations,
+all the filters of a message stepped together: :mod:`dra_mppi_ros.tracking.kalman`).
 
 Two input kinds, one per tracker instance:
 
@@ -34,7 +35,6 @@ from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Optional, Union
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from dra_mppi_ros.configuration import load_validated
 from dra_mppi_ros.logging_utils import LogThrottle
@@ -66,20 +66,21 @@ DIAGNOSTIC_KEYS = (
 
 @dataclass
 class Track:
-    """One pedestrian's filter and life-cycle counters.
+    """One pedestrian's filter state and life-cycle counters.
 
-    ``filter.x`` [4, 1] = ``[x, y, vx, vy]``, ``filter.P`` [4, 4]; ``id`` is the published id (the label
-    for labelled input, drawn at confirmation for unlabelled input, None while tentative).
+    ``x`` [4, 1] = ``[x, y, vx, vy]``, ``P`` [4, 4] (:mod:`~dra_mppi_ros.tracking.kalman`); ``id`` is the
+    published id (the label for labelled input, drawn at confirmation for unlabelled input, None while tentative).
     """
 
-    filter: KalmanFilter
+    x: np.ndarray
+    P: np.ndarray
     last_update: float
     hits: int = 1
     confirmed: bool = False
     id: Optional[int] = None
 
     def state(self, radius: float) -> AgentState:
-        x, p = self.filter.x[:, 0], self.filter.P
+        x, p = self.x[:, 0], self.P
         return AgentState(
             id=int(self.id), position=x[0:2].copy(), velocity=x[2:4].copy(), radius=radius,
             position_covariance=p[0:2, 0:2].copy(), velocity_covariance=p[2:4, 2:4].copy(),
@@ -98,6 +99,7 @@ class MultiTargetTracker:
     def __init__(self, config: Optional[Mapping[str, Any]] = None) -> None:
         self.config = TRACKER_SCHEMA.validate(config, where="tracker")
         self._gate = chi2_gate(self.config["gate_probability"])
+        self._measurement_noise = kalman.measurement_noise(self.config["measurement_noise_std"])
         #: Throttle of this tracker's warnings (kept across :meth:`reset`).
         self.warnings = LogThrottle(LOGGER, period=WARNING_PERIOD)
         self.reset()
@@ -192,8 +194,7 @@ class MultiTargetTracker:
         else:
             matched, unmatched_positions = self._match_unlabelled(clean.positions)
             unmatched_labels = [None] * len(unmatched_positions)
-        for key, position in matched:
-            self._correct(self._tracks[key], position, stamp)
+        self._correct(matched, stamp)
         self._retire_missed(stamp, {key for key, _ in matched})
         for position, label in zip(unmatched_positions, unmatched_labels):
             self._start_track(position, stamp, label)
@@ -204,10 +205,11 @@ class MultiTargetTracker:
         if self._last_stamp is None or not self._tracks:
             return
         dt = stamp - self._last_stamp
-        transition = kalman.transition(dt)
-        noise = kalman.process_noise(dt, self.config["process_noise_std"])
-        for track in self._tracks.values():
-            track.filter.predict(F=transition, Q=noise)
+        tracks = list(self._tracks.values())
+        x, p = kalman.predict(np.stack([t.x for t in tracks]), np.stack([t.P for t in tracks]),
+                              kalman.transition(dt), kalman.process_noise(dt, self.config["process_noise_std"]))
+        for track, track_x, track_p in zip(tracks, x, p):
+            track.x, track.P = track_x, track_p
 
     def _match_labelled(self, clean: detections.CleanDetections):
         by_label = {t.id: key for key, t in self._tracks.items()}
@@ -231,21 +233,29 @@ class MultiTargetTracker:
             keys = [k for k, t in self._tracks.items() if t.confirmed == confirmed]
             if not keys or free.size == 0:
                 continue
-            filters = [self._tracks[k].filter for k in keys]
-            predicted = np.array([kf.x[0:2, 0] for kf in filters])
-            innovation = np.array([kf.P[0:2, 0:2] + kf.R for kf in filters])
+            tracks = [self._tracks[k] for k in keys]
+            predicted = np.array([t.x[0:2, 0] for t in tracks])
+            innovation = np.array([t.P[0:2, 0:2] for t in tracks]) + self._measurement_noise
             costs = association.squared_mahalanobis(predicted, innovation, positions[free])
             pairs, _, unmatched = association.assign(costs, self._gate)
             matched.extend((keys[r], positions[free[c]]) for r, c in pairs)
             free = free[unmatched]
         return matched, [positions[c] for c in free]
 
-    def _correct(self, track: Track, position: np.ndarray, stamp: float) -> None:
-        track.filter.update(position)
-        track.last_update = stamp
-        track.hits += 1
-        if not track.confirmed and track.hits >= self.config["confirmation_hits"]:
-            self._confirm(track)
+    def _correct(self, matched, stamp: float) -> None:
+        """Update the tracks of ``matched`` ((key, position [2]) pairs) with their detections at ``stamp``; tracks
+        are confirmed in the order of ``matched`` (the order their ids are drawn in)."""
+        if not matched:
+            return
+        tracks = [self._tracks[key] for key, _ in matched]
+        x, p = kalman.update(np.stack([t.x for t in tracks]), np.stack([t.P for t in tracks]),
+                             np.array([position for _, position in matched], dtype=float), self._measurement_noise)
+        for track, track_x, track_p in zip(tracks, x, p):
+            track.x, track.P = track_x, track_p
+            track.last_update = stamp
+            track.hits += 1
+            if not track.confirmed and track.hits >= self.config["confirmation_hits"]:
+                self._confirm(track)
 
     def _confirm(self, track: Track) -> None:
         track.confirmed = True
@@ -266,8 +276,8 @@ class MultiTargetTracker:
                 self._counts["deletions"] += 1
 
     def _start_track(self, position: np.ndarray, stamp: float, label: Optional[int]) -> None:
-        kf = kalman.new_filter(position, self.config["measurement_noise_std"], self.config["initial_velocity_std"])
-        track = Track(filter=kf, last_update=stamp, id=label)
+        x, p = kalman.initial_state(position, self.config["measurement_noise_std"], self.config["initial_velocity_std"])
+        track = Track(x=x, P=p, last_update=stamp, id=label)
         self._tracks[self._next_key] = track
         self._next_key += 1
         if self.config["confirmation_hits"] <= 1:
