@@ -8,7 +8,8 @@
   :func:`score_robot_recording` -> :class:`RobotScore`, the metrics of a robot bag.
 - :mod:`.collision_probability`: the a-posteriori joint CP per control step.
 - :mod:`.scoring`: :func:`score_bags` over many bags in worker processes, failures as error rows.
-- :mod:`.aggregate`, :mod:`.tables`, :mod:`.plots`: Tables I/II (markdown, CSV) and box plots.
+- :mod:`.aggregate`, :mod:`.tables`, :mod:`.plots`: Tables I/II (markdown, CSV) and box plots; :mod:`.targets`:
+  the project's targets (thresholds in one table) checked per scenario (the campaign report's Targets).
 - :mod:`.compare` (``scripts/compare_replays``): two planners' commands and CPs on the same recording.
 - :mod:`.synthetic` writes bags with known content (``scripts/benchmark_scoring``: :mod:`dra_mppi_ros.bench.scoring`);
   :mod:`.paper_reference` holds the paper's figures, :mod:`.provenance` the commit and machine.

@@ -1,6 +1,7 @@
 """Experiment campaigns: the apps above the library (nothing in the core imports this package).
 
-- :mod:`.campaign`: ``run_paper_experiments`` (``make experiments``): runs, scoring, the report (RESULTS.md);
+- :mod:`.campaign`: ``run_paper_experiments`` (``make experiments``): the paper's part, the stress part and the
+  free runs in one pool, scoring, the one report (RESULTS.md, with the targets);
 - :mod:`.score_bags`: ``scripts/score_bags``, the offline scorer's command line (tables, CSV, plots);
 - :mod:`.sweep`: ``scripts/sweep``, a grid over planner-config keys scored into a CSV and a Pareto plot;
 
