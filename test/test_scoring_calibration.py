@@ -97,6 +97,39 @@ def test_coverage_counts_match_tracks_to_pedestrians():
     assert counted["coverage_n_s10"] == 3 and counted["coverage_n_s20"] == 0 and math.isnan(counted["coverage_95_s20"])
 
 
+def test_paper_model_coverage_beside_the_recorded_one():
+    """The same pairs against the paper's Sigma_w model (k dt^2 s^2 I at step k, on the recorded means): a wide
+    recorded forecast covers a 0.3 m miss at every step; the paper's model (s = 0.3 m/s, dt = 0.2 s: 0.06 m at
+    step 1, 0.27 m at step 20) misses it at step 1 (5 std) and covers it at step 20 (1.1 std)."""
+    stamps, shifted = _crowd(0.3)
+    steps = [_steps(_crowd(0.0)[1][0], 0.0, 1.0)]  # forecasts from the unshifted state, recorded std 1 m
+    plain = coverage_counts(steps, stamps, shifted)
+    assert "coverage_paper_95_s1" not in plain  # no noise_std recorded: no paper-model column
+    both = coverage_counts(steps, stamps, shifted, reference_noise_std=0.3)
+    assert both["coverage_95_s1"] == 1.0 and both["coverage_95_s20"] == 1.0
+    assert both["coverage_paper_95_s1"] == 0.0  # 5 std: outside the 2.45-std ellipse
+    assert both["coverage_paper_95_s5"] == 1.0 and both["coverage_paper_95_s20"] == 1.0  # 2.2 and 1.1 std
+    wider = coverage_counts(steps, stamps, shifted, reference_noise_std=3.0)  # 0.6 m at step 1: covered
+    assert wider["coverage_paper_95_s1"] == 1.0
+
+
+def test_paper_model_coverage_of_a_mixture():
+    """Two equal modes 1 m apart (the Monte Carlo HDR test) with the paper's covariances: the truth on one mode
+    is inside, 0.3 m off both is outside at step 1."""
+    stamps, positions = _crowd(0.0)
+    n = 3
+    k = np.arange(1, 21, dtype=float)
+    base = positions[0][:, None, None, :] + (k * 0.2)[None, None, :, None] * np.array([1.0, 0.0])
+    means = np.concatenate([base, base + np.array([0.0, 1.0])], axis=1)  # [N, 2, T, 2]
+    covs = np.broadcast_to(np.eye(2) * 4.0, (n, 2, 20, 2, 2)).copy()
+    prediction = MixturePrediction(np.arange(n), np.full(n, 0.3), means, covs, np.full((n, 2), 0.5), 0.2, 0.0)
+    steps = [step_from_checked(check_prediction(prediction), True)]
+    on_mode = coverage_counts(steps, stamps, positions, reference_noise_std=0.3)
+    assert on_mode["coverage_paper_95_s1"] == 1.0 and on_mode["coverage_95_s1"] == 1.0
+    _, off = _crowd(0.3)
+    assert coverage_counts(steps, stamps, off, reference_noise_std=0.3)["coverage_paper_95_s1"] == 0.0
+
+
 def test_run_metrics_from_a_bag(tmp_path):
     from dra_mppi_ros.evaluation import score_bag
     from dra_mppi_ros.evaluation.config import SCORING_SCHEMA
@@ -107,7 +140,7 @@ def test_run_metrics_from_a_bag(tmp_path):
         "name": "unit_corridor", "timeout": 30.0,
         "robot": {"start": [0.0, 0.0, 0.0], "goal": [20.05, 0.0], "goal_tolerance": 0.5, "radius": 0.3},
         "pedestrians": {"count": 2, "radius": 0.3, "model": "unimodal"},
-    }).with_run(planner="dra_mppi", seed=3, index=0)
+    }).with_run(planner="dra_mppi", seed=3, index=0, predictor_config={"uncertainty": "calibrated", "noise_std": 0.3})
     t = 100.0 + np.arange(241) / 20.0
     # pedestrian 42 walks head-on at 1 m/s: centre distance 20 - 3 t is below 0.6 m for t in (6.47, 6.87) s
     positions, velocities = linear_pedestrians(t, [7, 42], [[10.0, 2.5], [20.0, 0.0]], [[0.0, 0.0], [-1.0, 0.0]])
@@ -117,6 +150,8 @@ def test_run_metrics_from_a_bag(tmp_path):
     score = score_bag(path, SCORING_SCHEMA.defaults())
     assert not score.failed, score.error
     assert score.coverage_n_s1 > 50 and score.coverage_95_s1 == 1.0  # forecasts from the true state: exact means
+    assert score.coverage_paper_95_s1 == 1.0  # the paper's model on the same exact means (noise_std recorded)
+    assert score.uncertainty == "calibrated"
     assert score.coverage_n_s20 < score.coverage_n_s1  # the last 4 s of forecasts reach past the recording
     assert score.colliding_steps == 2 and score.collision  # control steps at 6.6 and 6.8 s (forecast times)
     assert score.expected_collisions >= score.max_cp > 0.5

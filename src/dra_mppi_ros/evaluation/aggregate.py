@@ -32,7 +32,12 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from dra_mppi_ros.evaluation.calibration import COVERAGE_LEVELS, count_column, coverage_column
+from dra_mppi_ros.evaluation.calibration import (
+    COVERAGE_LEVELS,
+    count_column,
+    coverage_column,
+    reference_coverage_column,
+)
 from dra_mppi_ros.evaluation.metrics import RunScore
 from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS
 from dra_mppi_ros.evaluation.statistics import fisher_exact_p, percentiles, wilson_interval
@@ -93,6 +98,8 @@ class GroupSummary:
     cp_steps: int = 0
     coverage: Dict[Tuple[float, int], float] = field(default_factory=dict)  # (level, step) -> fraction
     coverage_pairs: Dict[int, int] = field(default_factory=dict)  # step -> pairs tested
+    #: step -> fraction inside the 95 % region of the paper's Sigma_w model on the same pairs (NaN: not recorded)
+    paper_coverage: Dict[int, float] = field(default_factory=dict)
 
     @property
     def success_rate(self) -> float:
@@ -134,18 +141,27 @@ def pooled_latency(scores: Sequence[RunScore]) -> Tuple[float, float, float]:
     return p50, p99, (float(np.max(values)) if values else float("nan"))
 
 
-def pooled_coverage(scores: Sequence[RunScore]) -> Tuple[Dict[Tuple[float, int], float], Dict[int, int]]:
-    """Coverage per (level, step) pooled over the runs' tested pairs, and the pairs per step."""
+def _pooled_fraction(n: np.ndarray, scores: Sequence[RunScore], column: str) -> float:
+    """The per-run fractions of ``column`` pooled over the runs' ``n`` tested pairs (NaN: none)."""
+    fraction = np.array([getattr(s, column) for s in scores], dtype=float)
+    ok = (n > 0) & np.isfinite(fraction)
+    return float(np.sum(n[ok] * fraction[ok]) / np.sum(n[ok])) if np.any(ok) else float("nan")
+
+
+def pooled_coverage(scores: Sequence[RunScore]) -> Tuple[Dict[Tuple[float, int], float], Dict[int, int],
+                                                         Dict[int, float]]:
+    """Coverage per (level, step) pooled over the runs' tested pairs, the pairs per step, and the paper model's
+    95 % coverage per step (pooled over the runs that record it)."""
     coverage: Dict[Tuple[float, int], float] = {}
     pairs: Dict[int, int] = {}
+    paper: Dict[int, float] = {}
     for k in COVERAGE_STEPS:
         n = np.array([getattr(s, count_column(k)) for s in scores], dtype=float)
         pairs[k] = int(np.sum(n))
         for level in COVERAGE_LEVELS:
-            fraction = np.array([getattr(s, coverage_column(level, k)) for s in scores], dtype=float)
-            ok = (n > 0) & np.isfinite(fraction)
-            coverage[(level, k)] = float(np.sum(n[ok] * fraction[ok]) / np.sum(n[ok])) if np.any(ok) else float("nan")
-    return coverage, pairs
+            coverage[(level, k)] = _pooled_fraction(n, scores, coverage_column(level, k))
+        paper[k] = _pooled_fraction(n, scores, reference_coverage_column(k))
+    return coverage, pairs, paper
 
 
 def summarize(scores: Sequence[RunScore], planner_order: Optional[Sequence[str]] = None) -> List[GroupSummary]:
@@ -168,7 +184,7 @@ def summarize(scores: Sequence[RunScore], planner_order: Optional[Sequence[str]]
         runs = groups[key]
         arrived = [s for s in runs if s.reached_goal]
         low, high = wilson_interval(sum(s.success for s in runs), len(runs))
-        coverage, pairs = pooled_coverage(runs)
+        coverage, pairs, paper_coverage = pooled_coverage(runs)
         expected = [s.expected_collisions for s in runs if not math.isnan(s.expected_collisions)]
         summary = GroupSummary(
             model=key[0], pedestrians=key[1], planner=key[4], scenario=key[2], uncertainty=key[3],
@@ -196,6 +212,7 @@ def summarize(scores: Sequence[RunScore], planner_order: Optional[Sequence[str]]
             cp_steps=sum(s.cp_steps for s in runs),
             coverage=coverage,
             coverage_pairs=pairs,
+            paper_coverage=paper_coverage,
         )
         summaries.append(summary)
     _fisher_tests(summaries)

@@ -20,6 +20,12 @@ Definitions:
   at ``stamp``, greedily by distance, each pedestrian at most once, within :data:`ASSOCIATION_GATE` (a
   forecast of a track with no pedestrian that close, e.g. a false track, is left out). The match is made once
   per message, before the outcome is known, so it does not favour coverage.
+- **The paper's model beside it.** With ``reference_noise_std`` (the run's predictor ``noise_std``), the same
+  pairs are tested once more against the paper's Sigma_w model on the recorded means and weights: every mode's
+  covariance replaced by ``k dt^2 s^2 I`` at step ``k``
+  (:func:`dra_mppi_ros.prediction.noise_model.motion_noise_covariances`, the covariances the predictor publishes
+  with ``uncertainty: paper``; the means and weights do not depend on the uncertainty model). Reported for the
+  95 % region (:func:`reference_coverage_column`): what the paper's model would have covered in a calibrated run.
 - **Coverage** at (level, step): the fraction of these (message, agent) pairs inside the region. Perfectly
   calibrated forecasts give ``a``; below ``a`` the forecasts are overconfident. Pairs of one run are
   correlated (the same pedestrian over successive messages), so a run's coverage is noisier than its count
@@ -29,16 +35,19 @@ Definitions:
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS, PredictionStep
+from dra_mppi_ros.prediction.noise_model import motion_noise_covariances
 
 #: Probability levels of the regions whose coverage is reported.
 COVERAGE_LEVELS = (0.5, 0.9, 0.95)
 #: Largest distance (m) between a forecast's implied current position and its matched ground-truth pedestrian.
 ASSOCIATION_GATE = 0.75
+#: Level of the region tested against the paper's Sigma_w model (:func:`reference_coverage_column`).
+REFERENCE_LEVEL = 0.95
 #: Monte Carlo draws per forecast for a mixture's HDR test.
 HDR_SAMPLES = 1000
 _SEED = 20240613
@@ -47,6 +56,12 @@ _SEED = 20240613
 def coverage_column(level: float, step: int) -> str:
     """Name of the per-run field: ``coverage_95_s10`` is the fraction inside the 95 % region at step 10."""
     return "coverage_%d_s%d" % (int(round(100 * level)), step)
+
+
+def reference_coverage_column(step: int) -> str:
+    """Name of the per-run field: ``coverage_paper_95_s10`` is the fraction inside the 95 % region of the paper's
+    Sigma_w model (on the recorded means) at step 10."""
+    return "coverage_paper_%d_s%d" % (int(round(100 * REFERENCE_LEVEL)), step)
 
 
 def count_column(step: int) -> str:
@@ -164,11 +179,14 @@ def hdr_levels(x: np.ndarray, means: np.ndarray, covariances: np.ndarray, weight
 
 
 def coverage_counts(steps: Sequence[PredictionStep], crowd_stamps: np.ndarray, crowd_positions: np.ndarray,
-                    levels: Sequence[float] = COVERAGE_LEVELS) -> Dict[str, float]:
+                    levels: Sequence[float] = COVERAGE_LEVELS,
+                    reference_noise_std: Optional[float] = None) -> Dict[str, float]:
     """Per-run coverage fields: :func:`count_column` (pairs tested per step) and :func:`coverage_column`
-    (fraction inside, NaN without pairs) for every step of :data:`COVERAGE_STEPS` and ``levels``."""
+    (fraction inside, NaN without pairs) for every step of :data:`COVERAGE_STEPS` and ``levels``; with
+    ``reference_noise_std`` also :func:`reference_coverage_column` (the paper's model, module docstring)."""
     out: Dict[str, float] = {}
-    pairs: Dict[int, List[Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = {k: [] for k in COVERAGE_STEPS}
+    pairs: Dict[int, List[Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = {
+        k: [] for k in COVERAGE_STEPS}
     usable = [s for s in steps if s.ids.shape[0] and not math.isnan(s.dt)]
     if usable and crowd_positions.shape[1]:
         now = interpolate_crowd(crowd_stamps, crowd_positions, np.array([s.stamp for s in usable]))
@@ -185,8 +203,10 @@ def coverage_counts(steps: Sequence[PredictionStep], crowd_stamps: np.ndarray, c
                 if np.any(seen):
                     a = agents[seen]
                     pairs[k].append((x[seen], step.horizon_means[a, :, s_index],
-                                     step.horizon_covariances[a, :, s_index], step.weights[a]))
+                                     step.horizon_covariances[a, :, s_index], step.weights[a],
+                                     np.full(a.shape[0], step.dt)))
     for k in COVERAGE_STEPS:
+        reference = float("nan")
         if pairs[k]:
             modes = max(p[1].shape[1] for p in pairs[k])
             x = np.concatenate([p[0] for p in pairs[k]])
@@ -194,11 +214,19 @@ def coverage_counts(steps: Sequence[PredictionStep], crowd_stamps: np.ndarray, c
             covariances = np.concatenate([_pad(p[2], modes, 1.0) for p in pairs[k]])
             weights = np.concatenate([_pad(p[3], modes, 0.0) for p in pairs[k]])
             u = hdr_levels(x, means, covariances, weights)
+            if reference_noise_std is not None:
+                periods, which = np.unique(np.concatenate([p[4] for p in pairs[k]]), return_inverse=True)
+                paper = np.stack([motion_noise_covariances(k, float(d), reference_noise_std)[k - 1]
+                                  for d in periods])[which]
+                paper = np.broadcast_to(paper[:, None], covariances.shape)
+                reference = float(np.mean(hdr_levels(x, means, paper, weights) <= REFERENCE_LEVEL))
         else:
             u = np.zeros(0)
         out[count_column(k)] = float(u.shape[0])
         for level in levels:
             out[coverage_column(level, k)] = float(np.mean(u <= level)) if u.size else float("nan")
+        if reference_noise_std is not None:
+            out[reference_coverage_column(k)] = reference
     return out
 
 

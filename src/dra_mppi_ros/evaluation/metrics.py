@@ -39,7 +39,8 @@ Definitions (all times are header stamps, relative to the run's start):
 - **uncertainty**: the predictor's uncertainty model (``paper`` or ``calibrated``) from the recorded predictor
   config (``run.predictor_config``).
 - **coverage**: the fraction of ground-truth positions inside the forecasts' 50 / 90 / 95 % regions at horizon
-  steps 1, 5, 10, 20, and the number of pairs tested per step (:mod:`.calibration`).
+  steps 1, 5, 10, 20, and the number of pairs tested per step (:mod:`.calibration`); beside it the 95 % region
+  of the paper's Sigma_w model on the same means (``coverage_paper_95_s*``; NaN without a recorded noise_std).
 """
 
 from __future__ import annotations
@@ -52,7 +53,13 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from dra_mppi_ros.evaluation.bag_reader import RunRecording
-from dra_mppi_ros.evaluation.calibration import COVERAGE_LEVELS, count_column, coverage_column, coverage_counts
+from dra_mppi_ros.evaluation.calibration import (
+    COVERAGE_LEVELS,
+    count_column,
+    coverage_column,
+    coverage_counts,
+    reference_coverage_column,
+)
 from dra_mppi_ros.evaluation.collision_probability import step_collision_probabilities
 from dra_mppi_ros.evaluation.errors import InvalidMessageError
 from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS
@@ -115,6 +122,10 @@ class RunScore:
     coverage_50_s20: float = NAN
     coverage_90_s20: float = NAN
     coverage_95_s20: float = NAN
+    coverage_paper_95_s1: float = NAN
+    coverage_paper_95_s5: float = NAN
+    coverage_paper_95_s10: float = NAN
+    coverage_paper_95_s20: float = NAN
     planner_steps: int = 0
     dropped_predictions: int = 0
     unsafe_prediction_steps: int = 0
@@ -142,7 +153,8 @@ class RunScore:
 
 
 FIELDS = tuple(f.name for f in dataclasses.fields(RunScore) if f.name != "compute_times_ms")
-assert all(count_column(k) in FIELDS and all(coverage_column(a, k) in FIELDS for a in COVERAGE_LEVELS)
+assert all(count_column(k) in FIELDS and reference_coverage_column(k) in FIELDS
+           and all(coverage_column(a, k) in FIELDS for a in COVERAGE_LEVELS)
            for k in COVERAGE_STEPS), "RunScore must have a coverage field per calibration step and level"
 
 
@@ -263,7 +275,8 @@ def _cp_metrics(score: RunScore, recording: RunRecording, start: float, end: flo
     score.max_cp_time = float(steps[worst].stamp - start)
     score.expected_collisions = float(np.sum(cp))
     score.colliding_steps = _colliding_steps(recording, when, robot_radius, default_radius)
-    coverage = coverage_counts(steps, recording.crowd.stamps, recording.crowd.positions)
+    coverage = coverage_counts(steps, recording.crowd.stamps, recording.crowd.positions,
+                               reference_noise_std=_noise_std(recording.scenario.run))
     for name, value in coverage.items():
         setattr(score, name, int(value) if name.startswith("coverage_n_") else value)
 
@@ -289,6 +302,14 @@ def _uncertainty(run: Dict[str, Any]) -> str:
     if not isinstance(config, dict):
         return ""
     return str(config.get("uncertainty", "paper"))
+
+
+def _noise_std(run: Dict[str, Any]) -> Optional[float]:
+    """The predictor's ``noise_std`` (s of the paper's Sigma_w = s^2 I) recorded under ``run.predictor_config``;
+    None when the bag records none (no paper-model coverage then)."""
+    config = run.get("predictor_config")
+    value = config.get("noise_std") if isinstance(config, dict) else None
+    return float(value) if isinstance(value, (int, float)) and value > 0 else None
 
 
 def _mean_jerk(t: np.ndarray, xy: np.ndarray) -> float:

@@ -11,7 +11,7 @@ import math
 from typing import List, Optional, Sequence, Tuple
 
 from dra_mppi_ros.evaluation.aggregate import GroupSummary, Statistic
-from dra_mppi_ros.evaluation.calibration import COVERAGE_LEVELS
+from dra_mppi_ros.evaluation.calibration import COVERAGE_LEVELS, REFERENCE_LEVEL
 from dra_mppi_ros.evaluation.metrics import FIELDS, RunScore
 from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS
 
@@ -35,7 +35,9 @@ CALIBRATION_NOTE = (
     "Empirical coverage (%) of the forecasts' 50 / 90 / 95 % highest-density regions at horizon steps 1, 5, 10, "
     "20 (the fraction of matched ground-truth positions inside; a mixture's region is its highest-density region, "
     "tested by Monte Carlo), pooled over every forecast agent of every run; [pairs] tested. Below the level: "
-    "overconfident forecasts.")
+    "overconfident forecasts. Last column: the same pairs against the paper's Sigma_w model (every mode's "
+    "covariance k dt^2 s^2 I at step k, s the run's predictor noise_std, on the recorded means): what the paper's "
+    "uncertainty would have covered.")
 
 PAPER_COLUMNS = ("# Pedestrians", "Method", "Task Duration [s]", "Velocity [m/s]", "CP", "SR (%)", "Runtime [ms]")
 
@@ -161,7 +163,9 @@ def statistics_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
 
 def calibration_header() -> List[str]:
     levels = "/".join("%d" % round(100 * a) for a in COVERAGE_LEVELS)
-    return ["Scenario", "Method", "Forecasts"] + ["Step %d: %s %% [pairs]" % (k, levels) for k in COVERAGE_STEPS]
+    return ["Scenario", "Method", "Forecasts"] + ["Step %d: %s %% [pairs]" % (k, levels) for k in COVERAGE_STEPS] \
+        + ["Paper's Sigma_w model: %d %% at steps %s" % (round(100 * REFERENCE_LEVEL),
+                                                          "/".join(str(k) for k in COVERAGE_STEPS))]
 
 
 def calibration_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
@@ -176,6 +180,8 @@ def calibration_rows(summaries: Sequence[GroupSummary]) -> List[List[str]]:
             else:
                 cells.append("%s [%d]" % (" / ".join(_number(100 * v, 1) for v in values),
                                           s.coverage_pairs.get(k, 0)))
+        paper = [s.paper_coverage.get(k, float("nan")) for k in COVERAGE_STEPS]
+        cells.append("-" if all(math.isnan(v) for v in paper) else " / ".join(_number(100 * v, 1) for v in paper))
         rows.append([s.scenario or "%s %d" % (s.model, s.pedestrians), method_label(s.planner),
                      s.uncertainty or "-"] + cells)
     return rows
@@ -255,7 +261,8 @@ SUMMARY_COLUMNS = (
     "Runtime p50 [ms]", "Runtime p99 [ms]", "Runtime max [ms]", "Expected colliding steps", "Colliding steps",
     "CP steps",
 ) + tuple("Coverage %d%% step %d" % (round(100 * a), k) for k in COVERAGE_STEPS for a in COVERAGE_LEVELS) \
-  + tuple("Coverage pairs step %d" % k for k in COVERAGE_STEPS)
+  + tuple("Coverage pairs step %d" % k for k in COVERAGE_STEPS) \
+  + tuple("Paper model coverage %d%% step %d" % (round(100 * REFERENCE_LEVEL), k) for k in COVERAGE_STEPS)
 
 
 def summary_csv(summaries: Sequence[GroupSummary]) -> str:
@@ -276,6 +283,7 @@ def summary_csv(summaries: Sequence[GroupSummary]) -> str:
             + [s.expected_collisions, s.colliding_steps, s.cp_steps]
         values += [s.coverage.get((a, k), float("nan")) for k in COVERAGE_STEPS for a in COVERAGE_LEVELS]
         values += [s.coverage_pairs.get(k, 0) for k in COVERAGE_STEPS]
+        values += [s.paper_coverage.get(k, float("nan")) for k in COVERAGE_STEPS]
         writer.writerow([_csv_value(v) for v in values])
     return out.getvalue()
 

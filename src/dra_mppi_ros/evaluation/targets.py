@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from dra_mppi_ros.evaluation.aggregate import GroupSummary
+from dra_mppi_ros.evaluation.calibration import REFERENCE_LEVEL
 from dra_mppi_ros.evaluation.statistics import fisher_exact_p
 from dra_mppi_ros.evaluation.tables import markdown_table, method_label
 
@@ -59,7 +60,7 @@ class CoverageTarget:
     steps: Tuple[int, ...]
 
 
-COVERAGE_TARGET = CoverageTarget(0.95, 90.0, 98.0, (1, 5, 10, 20))
+COVERAGE_TARGET = CoverageTarget(REFERENCE_LEVEL, 90.0, 98.0, (1, 5, 10, 20))  # the level the paper model is tested at
 
 
 @dataclass(frozen=True)
@@ -160,7 +161,11 @@ def scenario_target_rows(scenario: str, suite: str, summaries: Sequence[GroupSum
     if not values or any(math.isnan(v) for v in values):
         row(coverage_target, "no forecast pairs at some step" if values else "no runs", NO_DATA)
     else:
-        row(coverage_target, "%.1f-%.1f %% (%s)" % (min(values), max(values), " / ".join("%.1f" % v for v in values)),
+        paper = [100.0 * dra.paper_coverage.get(k, float("nan")) for k in cov.steps]
+        beside = "" if any(math.isnan(v) for v in paper) else "; the paper's Sigma_w model: %s %%" % (
+            " / ".join("%.1f" % v for v in paper))
+        row(coverage_target, "%.1f-%.1f %% (%s)%s" % (min(values), max(values), " / ".join("%.1f" % v for v in values),
+                                                      beside),
             _status(all(cov.low <= v <= cov.high for v in values)))
 
     pedestrians = dra.pedestrians if dra is not None else max((s.pedestrians for s in summaries), default=0)
