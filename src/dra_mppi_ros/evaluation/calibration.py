@@ -34,8 +34,9 @@ Definitions:
 
 from __future__ import annotations
 
+import logging
 import math
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -51,6 +52,9 @@ REFERENCE_LEVEL = 0.95
 #: Monte Carlo draws per forecast for a mixture's HDR test.
 HDR_SAMPLES = 1000
 _SEED = 20240613
+
+_LOG = logging.getLogger(__name__)
+_KERNEL_STATE: Dict[str, object] = {}
 
 
 def coverage_column(level: float, step: int) -> str:
@@ -137,7 +141,23 @@ def hdr_levels(x: np.ndarray, means: np.ndarray, covariances: np.ndarray, weight
                samples: int = HDR_SAMPLES, seed: int = _SEED) -> np.ndarray:
     """``u(x)`` [Q]: the mass of the forecast's density above its value at ``x`` (module docstring), for Q
     forecasts (``x`` [Q, 2], ``means`` [Q, M, 2], ``covariances`` [Q, M, 2, 2], ``weights`` [Q, M]); ``x`` is in
-    the level-``a`` HDR iff ``u(x) <= a``."""
+    the level-``a`` HDR iff ``u(x) <= a``.
+
+    Mixtures run in the compiled kernel of :mod:`.hdr_kernel` when numba is available, otherwise in numpy
+    (:func:`_hdr_levels_numpy`); both make the same draws and agree up to the rounding of ``exp``."""
+    return _hdr_levels(x, means, covariances, weights, samples, seed, _compiled_kernel())
+
+
+def _hdr_levels_numpy(x: np.ndarray, means: np.ndarray, covariances: np.ndarray, weights: np.ndarray,
+                      samples: int = HDR_SAMPLES, seed: int = _SEED) -> np.ndarray:
+    """:func:`hdr_levels` in numpy (the path without numba): chunks of 256 forecasts, [Q, L, M] temporaries."""
+    return _hdr_levels(x, means, covariances, weights, samples, seed, None)
+
+
+def _hdr_levels(x: np.ndarray, means: np.ndarray, covariances: np.ndarray, weights: np.ndarray, samples: int,
+                seed: int, kernel: Optional[Callable[..., None]]) -> np.ndarray:
+    """:func:`hdr_levels` with the mixtures' Monte Carlo test in ``kernel`` (:func:`.hdr_kernel._hdr_rows`) or,
+    when None, in numpy."""
     q = x.shape[0]
     u = np.zeros(q)
     if q == 0:
@@ -163,6 +183,14 @@ def hdr_levels(x: np.ndarray, means: np.ndarray, covariances: np.ndarray, weight
         l11 = np.sqrt(np.maximum(a, 0.0))
         l21 = np.where(l11 > 0, b / np.where(l11 > 0, l11, 1.0), 0.0)
         l22 = np.sqrt(np.maximum(d - l21 ** 2, 0.0))
+        if kernel is not None:
+            out = np.zeros(rows.size)
+            f64 = np.ascontiguousarray
+            kernel(np.arange(rows.size, dtype=np.int64), f64(x[rows], dtype=float), f64(means[rows], dtype=float),
+                   f64(inverse[rows], dtype=float), f64(logdet[rows], dtype=float), f64(weights[rows], dtype=float),
+                   f64(l11, dtype=float), f64(l21, dtype=float), f64(l22, dtype=float), z, strata, out)
+            u[rows] = out
+            return u
         for chunk in np.array_split(np.arange(rows.size), max(1, rows.size // 256)):
             r = rows[chunk]
             cumulative = np.cumsum(weights[r], axis=1)
@@ -176,6 +204,22 @@ def hdr_levels(x: np.ndarray, means: np.ndarray, covariances: np.ndarray, weight
             density_x = _mixture_density(x[r][:, None, :], means[r], inverse[r], logdet[r], weights[r])
             u[r] = np.mean(density_draws > density_x, axis=1)
     return u
+
+
+def _compiled_kernel() -> Optional[Callable[..., None]]:
+    """The compiled kernel of :mod:`.hdr_kernel` (compiled or loaded from numba's cache once per process), or
+    None when numba is not importable or cannot compile here (the reason is logged once at debug level and the
+    numpy path runs)."""
+    if "kernel" not in _KERNEL_STATE:
+        try:
+            from dra_mppi_ros.evaluation.hdr_kernel import compile_kernel
+
+            _KERNEL_STATE["kernel"] = compile_kernel()
+        except Exception as error:  # ImportError, or any numba compilation failure
+            _LOG.debug("hdr_levels: numba kernel unavailable (%s: %s); using the numpy path",
+                       type(error).__name__, error)
+            _KERNEL_STATE["kernel"] = None
+    return _KERNEL_STATE["kernel"]  # type: ignore[return-value]
 
 
 def coverage_counts(steps: Sequence[PredictionStep], crowd_stamps: np.ndarray, crowd_positions: np.ndarray,
