@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from dra_mppi_ros.evaluation import calibration
 from dra_mppi_ros.evaluation.calibration import associate, coverage_counts, hdr_levels, interpolate_crowd
 from dra_mppi_ros.evaluation.predictions import step_from_checked
 from dra_mppi_ros.types import MixturePrediction
@@ -47,6 +48,133 @@ def test_mixture_hdr_by_monte_carlo():
     exact = hdr_levels(x[:200], np.zeros((200, 1, 2)), np.broadcast_to(np.eye(2) * 0.09, (200, 1, 2, 2)),
                        np.ones((200, 1)))
     assert np.max(np.abs(same - exact)) < 0.05
+
+
+def _reference_hdr_levels(x, means, covariances, weights, samples=calibration.HDR_SAMPLES, seed=calibration._SEED):
+    """The numpy implementation before the compiled kernel, verbatim (one [Q, L, M, 2] product per chunk)."""
+    inverse_and_logdet = calibration._inverse_and_logdet
+    q = x.shape[0]
+    u = np.zeros(q)
+    if q == 0:
+        return u
+    weights = np.where(weights > 0, weights, 0.0)
+    weights = weights / np.sum(weights, axis=1, keepdims=True)
+    inverse, logdet = inverse_and_logdet(covariances)
+    single = np.count_nonzero(weights > 0, axis=1) == 1
+    if np.any(single):
+        mode = np.argmax(weights[single], axis=1)
+        rows = np.flatnonzero(single)
+        diff = x[single] - means[rows, mode]
+        d2 = np.einsum("qi,qij,qj->q", diff, inverse[rows, mode], diff)
+        u[single] = 1.0 - np.exp(-0.5 * d2)
+    rows = np.flatnonzero(~single)
+    if rows.size:
+        rng = np.random.default_rng(seed)
+        z = rng.standard_normal((samples, 2))
+        strata = (np.arange(samples) + 0.5) / samples
+        rng.shuffle(strata)
+        c = 0.5 * (covariances[rows] + np.swapaxes(covariances[rows], -1, -2))
+        a, b, d = c[..., 0, 0], c[..., 0, 1], c[..., 1, 1]
+        l11 = np.sqrt(np.maximum(a, 0.0))
+        l21 = np.where(l11 > 0, b / np.where(l11 > 0, l11, 1.0), 0.0)
+        l22 = np.sqrt(np.maximum(d - l21 ** 2, 0.0))
+        for chunk in np.array_split(np.arange(rows.size), max(1, rows.size // 256)):
+            r = rows[chunk]
+            cumulative = np.cumsum(weights[r], axis=1)
+            mode = np.minimum((strata[None, :, None] > cumulative[:, None, :]).sum(-1), weights.shape[1] - 1)
+            pick = np.take_along_axis
+            mx = pick(means[r][..., 0], mode, 1)
+            my = pick(means[r][..., 1], mode, 1)
+            s11, s21, s22 = pick(l11[chunk], mode, 1), pick(l21[chunk], mode, 1), pick(l22[chunk], mode, 1)
+            draws = np.stack([mx + s11 * z[None, :, 0], my + s21 * z[None, :, 0] + s22 * z[None, :, 1]], -1)
+            density = calibration._mixture_density
+            density_draws = density(draws, means[r], inverse[r], logdet[r], weights[r])
+            density_x = density(x[r][:, None, :], means[r], inverse[r], logdet[r], weights[r])
+            u[r] = np.mean(density_draws > density_x, axis=1)
+    return u
+
+
+def _random_mixtures(seed, q, modes):
+    """Q random forecasts of ``modes`` modes: anisotropic covariances (a few near-singular), ~30 % of the modes of
+    zero weight (a row keeps at least one), so that some rows are single-mode; the truth near, on and far from
+    the modes."""
+    rng = np.random.default_rng(seed)
+    means = rng.normal(size=(q, modes, 2)) * 1.5
+    factor = rng.normal(size=(q, modes, 2, 2)) * rng.uniform(0.05, 0.8, size=(q, modes, 1, 1))
+    covariances = factor @ np.swapaxes(factor, -1, -2) + 1e-4 * np.eye(2)
+    covariances[::17] = np.outer([1.0, 2.0], [1.0, 2.0]) * 0.01  # singular: the floor keeps it usable
+    weights = rng.random((q, modes))
+    weights[rng.random((q, modes)) < 0.3] = 0.0
+    weights[np.sum(weights, axis=1) == 0, rng.integers(modes)] = 0.4
+    x = means[np.arange(q), rng.integers(modes, size=q)] + rng.normal(size=(q, 2)) * rng.choice([0.1, 1.0, 5.0], (q, 1))
+    x[::23] = means[::23, 0]  # on a mode's mean
+    return x, means, covariances, weights
+
+
+@pytest.mark.parametrize("modes", [1, 2, 3, 4])
+def test_hdr_levels_fast_paths_match_the_reference(modes):
+    """Both paths of :func:`hdr_levels` (the compiled kernel where numba is, and the numpy fallback) make the
+    reference's draws: the same u, up to a draw flipping at a density tie (the rounding of exp)."""
+    x, means, covariances, weights = _random_mixtures(modes, 300, modes)
+    reference = _reference_hdr_levels(x, means, covariances, weights)
+    if modes > 1:
+        single = np.count_nonzero(weights > 0, axis=1) == 1
+        assert 0 < np.count_nonzero(single) < x.shape[0]  # both kinds of rows are exercised
+    np.testing.assert_array_equal(calibration._hdr_levels_numpy(x, means, covariances, weights), reference)
+    fast = hdr_levels(x, means, covariances, weights)
+    assert np.max(np.abs(fast - reference)) <= 1.0 / calibration.HDR_SAMPLES
+    assert np.count_nonzero(fast != reference) <= 1
+    # fewer draws, another seed, and one row alone: the same
+    few = hdr_levels(x[:40], means[:40], covariances[:40], weights[:40], samples=37, seed=5)
+    np.testing.assert_allclose(few, _reference_hdr_levels(x[:40], means[:40], covariances[:40], weights[:40],
+                                                          samples=37, seed=5), rtol=0, atol=1.0 / 37)
+    one = hdr_levels(x[1:2], means[1:2], covariances[1:2], weights[1:2])
+    assert one[0] == pytest.approx(reference[1], abs=1.0 / calibration.HDR_SAMPLES)
+
+
+def test_hdr_kernel_matches_the_reference_and_propagates_nan():
+    """The compiled kernel itself (skipped without numba): its u equals the reference's on random mixtures of
+    1-4 modes with zero-weight modes, and a zero-weight mode whose mean is NaN poisons the density as in numpy
+    (every comparison false: u = 0) rather than being skipped."""
+    pytest.importorskip("numba")
+    kernel = calibration._compiled_kernel()
+    assert kernel is not None
+    for modes in (2, 3, 4):
+        x, means, covariances, weights = _random_mixtures(10 + modes, 200, modes)
+        reference = _reference_hdr_levels(x, means, covariances, weights)
+        fast = calibration._hdr_levels(x, means, covariances, weights, calibration.HDR_SAMPLES, calibration._SEED,
+                                       kernel)
+        assert np.count_nonzero(fast != reference) <= 1
+        assert np.max(np.abs(fast - reference)) <= 1.0 / calibration.HDR_SAMPLES
+    means = np.array([[[0.0, 0.0], [1.0, 0.0], [np.nan, np.nan]]])
+    covariances = np.broadcast_to(np.eye(2) * 0.25, (1, 3, 2, 2))
+    weights = np.array([[0.5, 0.5, 0.0]])
+    x = np.array([[3.0, 0.0]])
+    reference = _reference_hdr_levels(x, means, covariances, weights)
+    assert reference[0] == 0.0
+    assert hdr_levels(x, means, covariances, weights)[0] == 0.0
+    finite = means.copy()
+    finite[0, 2] = 50.0
+    assert hdr_levels(x, finite, covariances, weights)[0] == _reference_hdr_levels(x, finite, covariances, weights)[0]
+    assert hdr_levels(x, finite, covariances, weights)[0] > 0.9
+
+
+def test_coverage_counts_without_numba_match(monkeypatch):
+    """The per-run fields of a mixture forecast are the same when the numpy fallback runs (numba unavailable)."""
+    stamps, positions = _crowd(0.0)
+    n = 3
+    k = np.arange(1, 21, dtype=float)
+    base = positions[0][:, None, None, :] + (k * 0.2)[None, None, :, None] * np.array([1.0, 0.0])
+    means = np.concatenate([base, base + np.array([0.0, 0.4]), base - np.array([0.3, 0.0])], axis=1)
+    covs = np.broadcast_to(np.diag([0.04, 0.09]), (n, 3, 20, 2, 2)).copy()
+    weights = np.array([[0.5, 0.3, 0.2], [0.6, 0.4, 0.0], [1.0, 0.0, 0.0]])
+    prediction = MixturePrediction(np.arange(n), np.full(n, 0.3), means, covs, weights, 0.2, 0.0)
+    steps = [step_from_checked(check_prediction(prediction), True)]
+    _, off = _crowd(0.1)
+    fast = coverage_counts(steps, stamps, off, reference_noise_std=0.3)
+    monkeypatch.setitem(calibration._KERNEL_STATE, "kernel", None)
+    assert calibration._compiled_kernel() is None
+    assert coverage_counts(steps, stamps, off, reference_noise_std=0.3) == fast
 
 
 def test_association_is_greedy_one_to_one_and_gated():
