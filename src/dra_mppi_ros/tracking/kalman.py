@@ -12,6 +12,7 @@ it against filterpy), without filterpy's per-filter Python overhead.
 
 from __future__ import annotations
 
+import functools
 from typing import Tuple
 
 import numpy as np
@@ -23,16 +24,22 @@ MEASUREMENT_MATRIX = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
 _IDENTITY = np.eye(4)
 
 
+# F and Q are cached per dt (read-only arrays): a run's messages come at a handful of distinct float intervals.
+@functools.lru_cache(maxsize=64)
 def transition(dt: float) -> np.ndarray:
-    """State transition ``F`` [4, 4] of the constant-velocity model over ``dt`` seconds."""
+    """State transition ``F`` [4, 4] of the constant-velocity model over ``dt`` seconds (read-only)."""
     matrix = np.eye(4)
     matrix[0, 2] = matrix[1, 3] = dt
+    matrix.flags.writeable = False
     return matrix
 
 
+@functools.lru_cache(maxsize=64)
 def process_noise(dt: float, acceleration_std: float) -> np.ndarray:
-    """Process noise ``Q`` [4, 4] (discrete white-noise acceleration) in ``[x, y, vx, vy]`` order."""
-    return Q_discrete_white_noise(dim=2, dt=dt, var=acceleration_std ** 2, block_size=2, order_by_dim=False)
+    """Process noise ``Q`` [4, 4] (discrete white-noise acceleration) in ``[x, y, vx, vy]`` order (read-only)."""
+    matrix = Q_discrete_white_noise(dim=2, dt=dt, var=acceleration_std ** 2, block_size=2, order_by_dim=False)
+    matrix.flags.writeable = False
+    return matrix
 
 
 def measurement_noise(measurement_std: float) -> np.ndarray:

@@ -80,11 +80,20 @@ class Track:
     id: Optional[int] = None
 
     def state(self, radius: float) -> AgentState:
-        x, p = self.x[:, 0], self.P
-        return AgentState(
-            id=int(self.id), position=x[0:2].copy(), velocity=x[2:4].copy(), radius=radius,
-            position_covariance=p[0:2, 0:2].copy(), velocity_covariance=p[2:4, 2:4].copy(),
-        )
+        return agent_states([self], radius)[0]
+
+
+def agent_states(tracks, radius: float):
+    """The :class:`AgentState` of each track of ``tracks`` (their arrays copied once, all together)."""
+    if not tracks:
+        return []
+    x = np.stack([t.x[:, 0] for t in tracks])  # [N, 4]
+    p = np.stack([t.P for t in tracks])  # [N, 4, 4]
+    return [
+        AgentState(id=int(t.id), position=x[i, 0:2], velocity=x[i, 2:4], radius=radius,
+                   position_covariance=p[i, 0:2, 0:2], velocity_covariance=p[i, 2:4, 2:4])
+        for i, t in enumerate(tracks)
+    ]
 
 
 class MultiTargetTracker:
@@ -136,7 +145,7 @@ class MultiTargetTracker:
         """The confirmed tracks at the last processed stamp (an empty snapshot at 0 before any)."""
         radius = self.config["agent_radius"]
         confirmed = sorted((t for t in self._tracks.values() if t.confirmed), key=lambda t: t.id)
-        agents = [t.state(radius) for t in confirmed]
+        agents = agent_states(confirmed, radius)
         return AgentSnapshot(stamp=self._last_stamp if self._last_stamp is not None else 0.0,
                              agents=agents, frame_id=self._frame_id)
 
