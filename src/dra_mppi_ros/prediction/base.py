@@ -34,22 +34,26 @@ class AgentArrays:
     @classmethod
     def from_snapshot(cls, snapshot: AgentSnapshot) -> AgentArrays:
         """Stack the agents; agents with a non-finite value are dropped with a warning."""
-        rows = []
-        zero = np.zeros((2, 2))
-        for agent in snapshot.agents:
-            pos_cov = zero if agent.position_covariance is None else agent.position_covariance
-            vel_cov = zero if agent.velocity_covariance is None else agent.velocity_covariance
-            values = (agent.position, agent.velocity, pos_cov, vel_cov, np.float64(agent.radius))
-            if not all(np.all(np.isfinite(v)) for v in values):
-                LOGGER.warning("predictor: dropped agent %s with a non-finite state", agent.id)
-                continue
-            rows.append((agent.id, agent.radius, agent.position, agent.velocity, pos_cov, vel_cov))
-        if not rows:
+        agents = snapshot.agents
+        if not agents:
             return cls(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)),
                        np.zeros((0, 2, 2)), np.zeros((0, 2, 2)))
-        ids, radii, positions, velocities, pos_covs, vel_covs = zip(*rows)
-        return cls(np.array(ids, dtype=np.int64), np.array(radii, dtype=float), np.array(positions),
-                   np.array(velocities), np.array(pos_covs), np.array(vel_covs))
+        zero = np.zeros((2, 2))
+        radii = np.array([agent.radius for agent in agents], dtype=float)
+        positions = np.array([agent.position for agent in agents])
+        velocities = np.array([agent.velocity for agent in agents])
+        pos_covs = np.array([zero if a.position_covariance is None else a.position_covariance for a in agents])
+        vel_covs = np.array([zero if a.velocity_covariance is None else a.velocity_covariance for a in agents])
+        finite = (np.isfinite(radii) & np.all(np.isfinite(positions), axis=1) & np.all(np.isfinite(velocities), axis=1)
+                  & np.all(np.isfinite(pos_covs), axis=(1, 2)) & np.all(np.isfinite(vel_covs), axis=(1, 2)))
+        ids = [agent.id for agent in agents]
+        if not np.all(finite):
+            for i in np.flatnonzero(~finite).tolist():
+                LOGGER.warning("predictor: dropped agent %s with a non-finite state", ids[i])
+            ids = [i for i, keep in zip(ids, finite.tolist()) if keep]
+            radii, positions, velocities = radii[finite], positions[finite], velocities[finite]
+            pos_covs, vel_covs = pos_covs[finite], vel_covs[finite]
+        return cls(np.array(ids, dtype=np.int64).reshape(-1), radii, positions, velocities, pos_covs, vel_covs)
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
