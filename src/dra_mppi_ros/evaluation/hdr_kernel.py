@@ -1,6 +1,8 @@
 """Compiled (numba) kernel of :func:`.calibration.hdr_levels`' Monte Carlo test of a mixture: for each forecast,
 the stratified draws, the mixture density at every draw and at the truth, and ``u`` = the fraction of draws
-denser than the truth, in one loop over forecasts and draws (float64, no [Q, L, M, 2] temporaries).
+denser than the truth, in one loop over forecasts (float64, no [Q, L, M, 2] temporaries: per forecast the
+draws' positions, exponents and running densities in [L] buffers allocated once per call; mode by mode, the
+exponents of all draws in a branch-free loop that vectorises, then their ``exp`` in a loop that pipelines).
 
 The arithmetic follows the numpy path (:func:`.calibration._hdr_levels_numpy`) operation by operation, in the
 same order: the mode of draw ``l`` is the number of cumulative weights below its stratum (at most M - 1), the
@@ -53,10 +55,18 @@ _DENSITY = numba.njit(inline="always", cache=True)(_density)
 def _hdr_rows(rows, x, means, inverse, logdet, weights, l11, l21, l22, z, strata, u):  # pragma: no cover
     """``u[r]`` for each forecast ``r`` of ``rows`` (compiled): the fraction of its ``L = z.shape[0]`` draws whose
     mixture density exceeds the density at ``x[r]``. ``l11`` / ``l21`` / ``l22`` [Q, M] are the modes' Cholesky
-    factors, ``z`` [L, 2] the standard normals, ``strata`` [L] the stratified mode choice in (0, 1)."""
+    factors, ``z`` [L, 2] the standard normals, ``strata`` [L] the stratified mode choice in (0, 1).
+
+    Per forecast: the draws' positions into ``px`` / ``py`` [L], then mode by mode (outer) the term of every draw
+    (inner, independent iterations that pipeline) added to its running density ``total`` [L]: each draw's sum is
+    still taken in mode order, as in numpy."""
     n_modes = weights.shape[1]
     n_draws = z.shape[0]
     cumulative = np.empty(n_modes)
+    px = np.empty(n_draws)
+    py = np.empty(n_draws)
+    total = np.empty(n_draws)
+    exponent = np.empty(n_draws)
     for i in range(rows.shape[0]):
         q = rows[i]
         running = 0.0
@@ -64,7 +74,6 @@ def _hdr_rows(rows, x, means, inverse, logdet, weights, l11, l21, l22, z, strata
             running = weights[q, m] if m == 0 else running + weights[q, m]
             cumulative[m] = running
         density_x = _DENSITY(x[q, 0], x[q, 1], q, means, inverse, logdet, weights)
-        above = 0
         for draw in range(n_draws):
             s = strata[draw]
             mode = 0
@@ -75,9 +84,32 @@ def _hdr_rows(rows, x, means, inverse, logdet, weights, l11, l21, l22, z, strata
                 mode = n_modes - 1
             z0 = z[draw, 0]
             z1 = z[draw, 1]
-            px = means[q, mode, 0] + l11[q, mode] * z0
-            py = means[q, mode, 1] + l21[q, mode] * z0 + l22[q, mode] * z1
-            if _DENSITY(px, py, q, means, inverse, logdet, weights) > density_x:
+            px[draw] = means[q, mode, 0] + l11[q, mode] * z0
+            py[draw] = means[q, mode, 1] + l21[q, mode] * z0 + l22[q, mode] * z1
+            total[draw] = 0.0
+        for m in range(n_modes):
+            mx, my = means[q, m, 0], means[q, m, 1]
+            i00, i01, i10, i11 = inverse[q, m, 0, 0], inverse[q, m, 0, 1], inverse[q, m, 1, 0], inverse[q, m, 1, 1]
+            half_logdet = 0.5 * logdet[q, m]
+            w = weights[q, m]
+            for draw in range(n_draws):  # no branch, no call: vectorises
+                d0 = px[draw] - mx
+                d1 = py[draw] - my
+                d2 = d0 * i00 * d0
+                d2 = d2 + d0 * i01 * d1
+                d2 = d2 + d1 * i10 * d0
+                d2 = d2 + d1 * i11 * d1
+                exponent[draw] = -0.5 * d2 - half_logdet - _LOG_2PI
+            if w == 0.0:
+                for draw in range(n_draws):
+                    if not exponent[draw] <= _FINITE_EXPONENT:  # exp(.) * 0 is 0 unless NaN or overflowing
+                        total[draw] = total[draw] + math.exp(exponent[draw]) * w
+            else:
+                for draw in range(n_draws):
+                    total[draw] = total[draw] + math.exp(exponent[draw]) * w
+        above = 0
+        for draw in range(n_draws):
+            if total[draw] > density_x:
                 above += 1
         u[q] = above / n_draws
 
