@@ -79,6 +79,10 @@ cost:
   # steps pay risk_tail_hard (null: every step, the paper). A risk budget over the horizon: circle crossing 15, seeds
   # 1000-1019: 20/20 vs 15/20 (docs/results/sweep.md); range >= 0
   risk_strict_steps: 5
+  # weight of sum_t (CP_t - sigma)_+ over the strict steps: the constraint's violation by its size, so that a robot
+  # boxed in (every sample over sigma) takes the least likely collision, not the fewest violating steps (0: the paper);
+  # range >= 0
+  risk_excess: 0.0
   risk_tail_hard: 0.0           # cost per step with CP above the threshold beyond risk_strict_steps; range >= 0
   # soft and tail risk of step t weighted by risk_discount^(t-1) (1: the paper); range [0, 1]
   risk_discount: 0.85

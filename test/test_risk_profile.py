@@ -58,3 +58,22 @@ def test_risk_speed_charges_speed_where_collisions_are_likely():
     assert torch.allclose(risk_speed_cost(cp, speed, weights()), torch.tensor([0.3 + 1.0]))
     assert torch.allclose(risk_speed_cost(cp, speed, weights(risk_strict_steps=2)), torch.tensor([0.3]))
     assert weights()["risk_speed"] == 0.0  # the paper's critic has no such term
+
+
+def test_risk_excess_prefers_the_least_likely_collision_when_boxed_in():
+    """Both rollouts exceed sigma: the count alone prefers two steps at CP 0.9 to three at 0.06; with the excess
+    term the one less likely to collide costs less. Under sigma it costs nothing; the paper has none."""
+    cp = torch.zeros(3, 6)
+    cp[0, 1:3] = 0.9    # brief, near-certain collision
+    cp[1, 1:4] = 0.06   # longer, slight excess
+    cp[2, 1:4] = 0.04   # under sigma
+    counted, violates = risk_profile_cost(cp, 0.05, weights(risk_strict_steps=5, risk_soft=0.0))
+    assert counted[0] < counted[1] and violates.tolist() == [True, True, False]
+    sized, again = risk_profile_cost(cp, 0.05, weights(risk_strict_steps=5, risk_soft=0.0, risk_excess=20000.0))
+    assert sized[1] < sized[0] and torch.equal(again, violates)
+    assert torch.allclose(sized - counted, torch.tensor([20000 * 2 * 0.85, 20000 * 3 * 0.01, 0.0]))
+    beyond = torch.zeros(1, 6)
+    beyond[0, 5] = 0.9  # beyond the strict steps: no excess
+    assert torch.equal(risk_profile_cost(beyond, 0.05, weights(risk_strict_steps=5, risk_excess=1e4))[0],
+                       risk_profile_cost(beyond, 0.05, weights(risk_strict_steps=5))[0])
+    assert weights()["risk_excess"] == 0.0

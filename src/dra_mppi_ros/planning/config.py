@@ -82,6 +82,9 @@ COST_SCHEMA = Schema(
                                    "first this many steps only (5: 1 s); later steps pay risk_tail_hard (null: every "
                                    "step, the paper). A risk budget over the horizon: circle crossing 15, seeds "
                                    "1000-1019: 20/20 vs 15/20 (docs/results/sweep.md)", nullable=True, minimum=0),
+        "risk_excess": Field("float", 0.0, "weight of sum_t (CP_t - sigma)_+ over the strict steps: the constraint's "
+                             "violation by its size, so that a robot boxed in (every sample over sigma) takes the "
+                             "least likely collision, not the fewest violating steps (0: the paper)", minimum=0.0),
         "risk_tail_hard": Field("float", 0.0, "cost per step with CP above the threshold beyond risk_strict_steps",
                                 minimum=0.0),
         "risk_discount": Field("float", 0.85, "soft and tail risk of step t weighted by risk_discount^(t-1) (1: the "

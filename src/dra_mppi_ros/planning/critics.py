@@ -216,19 +216,28 @@ def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any]) 
     best-sample fallback and the status use: where the forecast is informative and the paper reports its CP); later
     steps pay ``risk_tail_hard`` per step over sigma and the soft term only. ``risk_discount`` gamma weighs step t
     (t = 1..T) by gamma^(t-1) in the soft and tail terms (the forecast's information decays with t).
+
+    ``risk_excess`` adds ``risk_excess * sum_t (P_t - sigma)_+`` over the strict steps: the constraint's violation
+    by its size (an exact L1 penalty), not only by the count of violating steps. When every sample exceeds sigma
+    (boxed in), the count alone prefers two steps at CP 0.9 to three at 0.06; with the excess term the robot
+    takes the rollout that is least likely to collide. Rollouts under sigma pay nothing for it.
     """
     steps = cp.shape[1]
     strict = w.get("risk_strict_steps")
     strict = steps if strict is None else max(0, min(int(strict), steps))
     gamma = float(w.get("risk_discount", 1.0))
+    excess = float(w.get("risk_excess", 0.0))
     over = cp > threshold
     if strict == steps and gamma == 1.0:
-        return risk_cost(cp, threshold, w["risk_soft"], w["risk_hard"]), over.any(dim=1)
-    profile = gamma ** torch.arange(steps, dtype=cp.dtype, device=cp.device)
-    over_f = over.to(cp.dtype)
-    cost = w["risk_soft"] * (cp * profile).sum(dim=1) + w["risk_hard"] * over_f[:, :strict].sum(dim=1)
-    if strict < steps:
-        cost = cost + w.get("risk_tail_hard", 0.0) * (over_f[:, strict:] * profile[strict:]).sum(dim=1)
+        cost = risk_cost(cp, threshold, w["risk_soft"], w["risk_hard"])
+    else:
+        profile = gamma ** torch.arange(steps, dtype=cp.dtype, device=cp.device)
+        over_f = over.to(cp.dtype)
+        cost = w["risk_soft"] * (cp * profile).sum(dim=1) + w["risk_hard"] * over_f[:, :strict].sum(dim=1)
+        if strict < steps:
+            cost = cost + w.get("risk_tail_hard", 0.0) * (over_f[:, strict:] * profile[strict:]).sum(dim=1)
+    if excess > 0.0 and strict:
+        cost = cost + excess * torch.clamp(cp[:, :strict] - threshold, min=0.0).sum(dim=1)
     violates = over[:, :strict].any(dim=1) if strict else torch.zeros_like(over[:, 0])
     return cost, violates
 
