@@ -4,6 +4,7 @@ forecast agents to ground truth, per-run coverage and expected collisions from a
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -160,7 +161,7 @@ def test_hdr_kernel_matches_the_reference_and_propagates_nan():
 
 
 def test_coverage_counts_without_numba_match(monkeypatch):
-    """The per-run fields of a mixture forecast are the same when the numpy fallback runs (numba unavailable)."""
+    """The per-run fields of a mixture forecast are the same when numba cannot be imported (the numpy fallback)."""
     stamps, positions = _crowd(0.0)
     n = 3
     k = np.arange(1, 21, dtype=float)
@@ -172,7 +173,9 @@ def test_coverage_counts_without_numba_match(monkeypatch):
     steps = [step_from_checked(check_prediction(prediction), True)]
     _, off = _crowd(0.1)
     fast = coverage_counts(steps, stamps, off, reference_noise_std=0.3)
-    monkeypatch.setitem(calibration._KERNEL_STATE, "kernel", None)
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba raises ImportError
+    monkeypatch.delitem(sys.modules, "dra_mppi_ros.evaluation.hdr_kernel", raising=False)
+    monkeypatch.setattr(calibration, "_KERNEL_STATE", {})
     assert calibration._compiled_kernel() is None
     assert coverage_counts(steps, stamps, off, reference_noise_std=0.3) == fast
 
