@@ -63,7 +63,9 @@ mppi:                           # Importance weights and the online temperature 
 cost:
   v_ref: 2.0                    # reference speed [m/s] (paper: 2); range >= 0
   progress: 4.0                 # weight of the negative progress along the path at the last step [1/m]; range >= 0
-  lateral: 1.0                  # weight of the squared lateral deviation from the path, per step [1/m^2]; range >= 0
+  # weight of the squared lateral deviation from the path, per step [1/m^2] (0.3: room to pass round a crowd; 1.0
+  # before; tuning seeds 30000-30039, docs/results/sweep.md); range >= 0
+  lateral: 0.3
   speed: 2.0                    # weight of |v - v_ref| per step [s/m]; range >= 0
   # weight of the excess above robot.v_max per step (see overspeed_form); > 0 makes v_max soft in the samples (the plan
   # itself is always clamped), 0 clamps the samples; range >= 0
@@ -80,9 +82,9 @@ cost:
   # 1000-1019: 20/20 vs 15/20 (docs/results/sweep.md); range >= 0
   risk_strict_steps: 5
   # weight of sum_t (CP_t - sigma)_+ over the strict steps: the constraint's violation by its size, so that a robot
-  # boxed in (every sample over sigma) takes the least likely collision, not the fewest violating steps (0: the paper);
-  # range >= 0
-  risk_excess: 0.0
+  # boxed in (every sample over sigma) takes the least likely collision, not the fewest violating steps (0: the paper;
+  # 20000 = risk_hard / sigma: CP 0.1 over sigma costs a violating step); range >= 0
+  risk_excess: 20000.0
   risk_tail_hard: 0.0           # cost per step with CP above the threshold beyond risk_strict_steps; range >= 0
   # soft and tail risk of step t weighted by risk_discount^(t-1) (1: the paper); range [0, 1]
   risk_discount: 0.85

@@ -65,8 +65,9 @@ COST_SCHEMA = Schema(
         "v_ref": Field("float", 2.0, "reference speed [m/s] (paper: 2)", minimum=0.0),
         "progress": Field("float", 4.0, "weight of the negative progress along the path at the last step [1/m]",
                           minimum=0.0),
-        "lateral": Field("float", 1.0, "weight of the squared lateral deviation from the path, per step [1/m^2]",
-                         minimum=0.0),
+        "lateral": Field("float", 0.3, "weight of the squared lateral deviation from the path, per step [1/m^2] "
+                         "(0.3: room to pass round a crowd; 1.0 before; tuning seeds 30000-30039, "
+                         "docs/results/sweep.md)", minimum=0.0),
         "speed": Field("float", 2.0, "weight of |v - v_ref| per step [s/m]", minimum=0.0),
         "overspeed": Field("float", 1.0, "weight of the excess above robot.v_max per step (see overspeed_form); > 0 "
                            "makes v_max soft in the samples "
@@ -82,9 +83,10 @@ COST_SCHEMA = Schema(
                                    "first this many steps only (5: 1 s); later steps pay risk_tail_hard (null: every "
                                    "step, the paper). A risk budget over the horizon: circle crossing 15, seeds "
                                    "1000-1019: 20/20 vs 15/20 (docs/results/sweep.md)", nullable=True, minimum=0),
-        "risk_excess": Field("float", 0.0, "weight of sum_t (CP_t - sigma)_+ over the strict steps: the constraint's "
-                             "violation by its size, so that a robot boxed in (every sample over sigma) takes the "
-                             "least likely collision, not the fewest violating steps (0: the paper)", minimum=0.0),
+        "risk_excess": Field("float", 20000.0, "weight of sum_t (CP_t - sigma)_+ over the strict steps: the "
+                             "constraint's violation by its size, so that a robot boxed in (every sample over sigma) "
+                             "takes the least likely collision, not the fewest violating steps (0: the paper; 20000 = "
+                             "risk_hard / sigma: CP 0.1 over sigma costs a violating step)", minimum=0.0),
         "risk_tail_hard": Field("float", 0.0, "cost per step with CP above the threshold beyond risk_strict_steps",
                                 minimum=0.0),
         "risk_discount": Field("float", 0.85, "soft and tail risk of step t weighted by risk_discount^(t-1) (1: the "
