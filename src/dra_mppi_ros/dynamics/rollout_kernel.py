@@ -16,6 +16,8 @@ from typing import Any, Callable, Dict, Optional
 
 import numpy as np
 
+from dra_mppi_ros.jit import compile_cached
+
 _STATE: Dict[str, Any] = {}
 
 
@@ -53,13 +55,7 @@ def compiled_rollout() -> Optional[Callable[..., None]]:
         try:
             import numba
 
-            try:
-                kernel = numba.njit(cache=True, nogil=True)(_rollout)
-                _warm_up(kernel)
-            except (RuntimeError, OSError):
-                kernel = numba.njit(cache=False, nogil=True)(_rollout)
-                _warm_up(kernel)
-            _STATE["kernel"] = kernel
+            _STATE["kernel"] = compile_cached(lambda cache: numba.njit(cache=cache, nogil=True)(_rollout), _warm_up)
         except Exception:  # ImportError, or any numba compilation failure: the torch path runs
             _STATE["kernel"] = None
     return _STATE["kernel"]

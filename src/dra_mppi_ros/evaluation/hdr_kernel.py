@@ -26,6 +26,8 @@ from typing import Callable, Optional
 import numba
 import numpy as np
 
+from dra_mppi_ros.jit import compile_cached
+
 _LOG_2PI = math.log(2.0 * math.pi)
 #: Largest exponent whose ``exp`` is certainly finite (``exp`` overflows above ~709.78).
 _FINITE_EXPONENT = 709.0
@@ -133,12 +135,5 @@ def compile_kernel() -> Callable[..., None]:
     Raises ``ImportError`` / numba errors when numba cannot compile here (the caller runs the numpy path)."""
     global _KERNEL
     if _KERNEL is None:
-        try:
-            kernel = numba.njit(cache=True, nogil=True)(_hdr_rows)
-            _warm_up(kernel)
-        except (RuntimeError, OSError):
-            # No writable cache location (numba raises when it cannot place one): compile in memory.
-            kernel = numba.njit(cache=False, nogil=True)(_hdr_rows)
-            _warm_up(kernel)
-        _KERNEL = kernel
+        _KERNEL = compile_cached(lambda cache: numba.njit(cache=cache, nogil=True)(_hdr_rows), _warm_up)
     return _KERNEL

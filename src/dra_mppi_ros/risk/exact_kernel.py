@@ -36,6 +36,8 @@ from typing import Callable, NamedTuple, Optional
 import numba
 import numpy as np
 
+from dra_mppi_ros.jit import compile_cached
+
 #: ``kind`` codes of a pair: 0 .. HERMITE - 1 Poisson series (the degree is in ``degree``),
 #: HERMITE Gauss–Hermite (node table row in ``degree``), ANISOTROPIC the vectorised anisotropic kernel.
 SERIES = 0
@@ -611,11 +613,5 @@ def compile_kernel() -> Kernels:
     caller falls back to torch)."""
     global _KERNELS
     if _KERNELS is None:
-        try:
-            kernels = _jit(cache=True)
-            _warm_up(kernels)
-        except (RuntimeError, OSError):
-            kernels = _jit(cache=False)
-            _warm_up(kernels)
-        _KERNELS = kernels
+        _KERNELS = compile_cached(lambda cache: _jit(cache=cache), _warm_up)
     return _KERNELS

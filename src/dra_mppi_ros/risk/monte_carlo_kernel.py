@@ -27,6 +27,8 @@ from typing import Callable, Optional
 import numba
 import numpy as np
 
+from dra_mppi_ros.jit import compile_cached
+
 
 def _disc_estimates(ux, uy, cell_start, bands, cells, qx, qy, size, modes, agent_start, radius,
                     dense, min_exponent, out):  # pragma: no cover - compiled
@@ -192,12 +194,5 @@ def compile_kernel() -> Callable[..., None]:
     torch)."""
     global _KERNEL
     if _KERNEL is None:
-        try:
-            kernel = _jit(cache=True)
-            _warm_up(kernel)
-        except (RuntimeError, OSError):
-            # No writable cache location (numba raises when it cannot place one): compile in memory.
-            kernel = _jit(cache=False)
-            _warm_up(kernel)
-        _KERNEL = kernel
+        _KERNEL = compile_cached(lambda cache: _jit(cache=cache), _warm_up)
     return _KERNEL
