@@ -5,9 +5,9 @@
 # Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign); the targets' thresholds are in
 # dra_mppi_ros.evaluation.targets. Paths relative to the working directory, except scenarios, stress_scenarios and
 # planner_config, which are looked up in config/ when not found there.
-# Time on this 2-core machine (2 processes): 1600 + 2000 + 14 runs, about 1.7 h of runs (1-2.3 h with the MPPI
-# planners' 1.4-4.7 s per run by scenario) and ~27 min of scoring, ~2.1 h in all: more than an hour.
-# --quick (20 runs per cell, both parts): ~26 min; --no-stress (the paper's part): ~1 h; --stress-only: ~1.1 h.
+# Time on this 2-core machine (2 processes), measured from a clean clone on 2026-12-20: 1600 + 2000 + 14 runs in
+# 60 min and their scoring in 6 min (66 min in all). --quick (20 runs per cell, both parts): ~13 min; --no-stress
+# (the paper's part): ~35 min; --stress-only: ~30 min.
 #
 # Generated from dra_mppi_ros.experiments.campaign.EXPERIMENTS_SCHEMA by scripts/write_configs; do not edit it here:
 # edit the schema (defaults, docs), then rerun scripts/write_configs (--check names the files that differ).
@@ -51,10 +51,10 @@ planner_config: null    # planner YAML; null: config/planner.yaml
 out: results/bags       # bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)
 results: RESULTS.md     # the report (tables, targets, figures, commit, machine, date)
 plots: docs/results     # box plots and CSV tables referenced from the report (committed)
-# one run's wall time in one of 2 processes by planner (s), for the first estimate (measured here: the MPPI planners
-# 1.4-4.7 s by scenario, sh_mpc ~5.6 s, frenet ~3.2 s); a planner not listed: the largest
-seconds_per_run: {dra_mppi: 3.0, vanilla_mppi: 3.0, sh_mpc: 5.6, frenet: 3.2}
-# one bag's scoring time in one process (s), for the estimate (measured here: 1600 bags in 12 min, 2 processes);
+# one run's wall time in one of 2 processes by planner (s), for the first estimate (measured here, the full campaign of
+# 2026-12-20: the means over its runs); a planner not listed: the largest
+seconds_per_run: {dra_mppi: 1.8, vanilla_mppi: 1.5, sh_mpc: 4.2, frenet: 2.6}
+# one bag's scoring time in one process (s), for the estimate (measured here: 3614 bags in 6 min, 2 processes);
 # range >= 0
-seconds_per_score: 0.9
+seconds_per_score: 0.2
 clear_margin: 10.0      # 'clearly higher' success rate in the report's checks: at least this many points; range >= 0

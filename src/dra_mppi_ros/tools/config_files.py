@@ -79,9 +79,9 @@ of the duration targets), all in one pool interleaved by run index, one --skip-e
 Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign); the targets' thresholds are in
 dra_mppi_ros.evaluation.targets. Paths relative to the working directory, except scenarios, stress_scenarios and
 planner_config, which are looked up in config/ when not found there.
-Time on this 2-core machine (2 processes): 1600 + 2000 + 14 runs, about 1.7 h of runs (1-2.3 h with the MPPI
-planners' 1.4-4.7 s per run by scenario) and ~27 min of scoring, ~2.1 h in all: more than an hour.
---quick (20 runs per cell, both parts): ~26 min; --no-stress (the paper's part): ~1 h; --stress-only: ~1.1 h.
+Time on this 2-core machine (2 processes), measured from a clean clone on 2026-12-20: 1600 + 2000 + 14 runs in
+60 min and their scoring in 6 min (66 min in all). --quick (20 runs per cell, both parts): ~13 min; --no-stress
+(the paper's part): ~35 min; --stress-only: ~30 min.
 """),
 )
 
