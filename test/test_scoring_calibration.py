@@ -51,50 +51,6 @@ def test_mixture_hdr_by_monte_carlo():
     assert np.max(np.abs(same - exact)) < 0.05
 
 
-def _reference_hdr_levels(x, means, covariances, weights, samples=calibration.HDR_SAMPLES, seed=calibration._SEED):
-    """The numpy implementation before the compiled kernel, verbatim (one [Q, L, M, 2] product per chunk)."""
-    inverse_and_logdet = calibration._inverse_and_logdet
-    q = x.shape[0]
-    u = np.zeros(q)
-    if q == 0:
-        return u
-    weights = np.where(weights > 0, weights, 0.0)
-    weights = weights / np.sum(weights, axis=1, keepdims=True)
-    inverse, logdet = inverse_and_logdet(covariances)
-    single = np.count_nonzero(weights > 0, axis=1) == 1
-    if np.any(single):
-        mode = np.argmax(weights[single], axis=1)
-        rows = np.flatnonzero(single)
-        diff = x[single] - means[rows, mode]
-        d2 = np.einsum("qi,qij,qj->q", diff, inverse[rows, mode], diff)
-        u[single] = 1.0 - np.exp(-0.5 * d2)
-    rows = np.flatnonzero(~single)
-    if rows.size:
-        rng = np.random.default_rng(seed)
-        z = rng.standard_normal((samples, 2))
-        strata = (np.arange(samples) + 0.5) / samples
-        rng.shuffle(strata)
-        c = 0.5 * (covariances[rows] + np.swapaxes(covariances[rows], -1, -2))
-        a, b, d = c[..., 0, 0], c[..., 0, 1], c[..., 1, 1]
-        l11 = np.sqrt(np.maximum(a, 0.0))
-        l21 = np.where(l11 > 0, b / np.where(l11 > 0, l11, 1.0), 0.0)
-        l22 = np.sqrt(np.maximum(d - l21 ** 2, 0.0))
-        for chunk in np.array_split(np.arange(rows.size), max(1, rows.size // 256)):
-            r = rows[chunk]
-            cumulative = np.cumsum(weights[r], axis=1)
-            mode = np.minimum((strata[None, :, None] > cumulative[:, None, :]).sum(-1), weights.shape[1] - 1)
-            pick = np.take_along_axis
-            mx = pick(means[r][..., 0], mode, 1)
-            my = pick(means[r][..., 1], mode, 1)
-            s11, s21, s22 = pick(l11[chunk], mode, 1), pick(l21[chunk], mode, 1), pick(l22[chunk], mode, 1)
-            draws = np.stack([mx + s11 * z[None, :, 0], my + s21 * z[None, :, 0] + s22 * z[None, :, 1]], -1)
-            density = calibration._mixture_density
-            density_draws = density(draws, means[r], inverse[r], logdet[r], weights[r])
-            density_x = density(x[r][:, None, :], means[r], inverse[r], logdet[r], weights[r])
-            u[r] = np.mean(density_draws > density_x, axis=1)
-    return u
-
-
 def _random_mixtures(seed, q, modes):
     """Q random forecasts of ``modes`` modes: anisotropic covariances (a few near-singular), ~30 % of the modes of
     zero weight (a row keeps at least one), so that some rows are single-mode; the truth near, on and far from
@@ -114,21 +70,21 @@ def _random_mixtures(seed, q, modes):
 
 @pytest.mark.parametrize("modes", [1, 2, 3, 4])
 def test_hdr_levels_fast_paths_match_the_reference(modes):
-    """Both paths of :func:`hdr_levels` (the compiled kernel where numba is, and the numpy fallback) make the
-    reference's draws: the same u, up to a draw flipping at a density tie (the rounding of exp)."""
+    """:func:`hdr_levels` (the compiled kernel where numba is) makes the numpy fallback's draws: the same u, up to
+    a draw flipping at a density tie (the rounding of exp). The fallback itself is checked against known regions
+    above (test_gaussian_hdr_covers_its_level, test_mixture_hdr_by_monte_carlo)."""
     x, means, covariances, weights = _random_mixtures(modes, 300, modes)
-    reference = _reference_hdr_levels(x, means, covariances, weights)
+    reference = calibration._hdr_levels_numpy(x, means, covariances, weights)
     if modes > 1:
         single = np.count_nonzero(weights > 0, axis=1) == 1
         assert 0 < np.count_nonzero(single) < x.shape[0]  # both kinds of rows are exercised
-    np.testing.assert_array_equal(calibration._hdr_levels_numpy(x, means, covariances, weights), reference)
     fast = hdr_levels(x, means, covariances, weights)
     assert np.max(np.abs(fast - reference)) <= 1.0 / calibration.HDR_SAMPLES
     assert np.count_nonzero(fast != reference) <= 1
     # fewer draws, another seed, and one row alone: the same
     few = hdr_levels(x[:40], means[:40], covariances[:40], weights[:40], samples=37, seed=5)
-    np.testing.assert_allclose(few, _reference_hdr_levels(x[:40], means[:40], covariances[:40], weights[:40],
-                                                          samples=37, seed=5), rtol=0, atol=1.0 / 37)
+    slow = calibration._hdr_levels_numpy(x[:40], means[:40], covariances[:40], weights[:40], samples=37, seed=5)
+    np.testing.assert_allclose(few, slow, rtol=0, atol=1.0 / 37)
     one = hdr_levels(x[1:2], means[1:2], covariances[1:2], weights[1:2])
     assert one[0] == pytest.approx(reference[1], abs=1.0 / calibration.HDR_SAMPLES)
 
@@ -142,7 +98,7 @@ def test_hdr_kernel_matches_the_reference_and_propagates_nan():
     assert kernel is not None
     for modes in (2, 3, 4):
         x, means, covariances, weights = _random_mixtures(10 + modes, 200, modes)
-        reference = _reference_hdr_levels(x, means, covariances, weights)
+        reference = calibration._hdr_levels_numpy(x, means, covariances, weights)
         fast = calibration._hdr_levels(x, means, covariances, weights, calibration.HDR_SAMPLES, calibration._SEED,
                                        kernel)
         assert np.count_nonzero(fast != reference) <= 1
@@ -151,12 +107,13 @@ def test_hdr_kernel_matches_the_reference_and_propagates_nan():
     covariances = np.broadcast_to(np.eye(2) * 0.25, (1, 3, 2, 2))
     weights = np.array([[0.5, 0.5, 0.0]])
     x = np.array([[3.0, 0.0]])
-    reference = _reference_hdr_levels(x, means, covariances, weights)
+    reference = calibration._hdr_levels_numpy(x, means, covariances, weights)
     assert reference[0] == 0.0
     assert hdr_levels(x, means, covariances, weights)[0] == 0.0
     finite = means.copy()
     finite[0, 2] = 50.0
-    assert hdr_levels(x, finite, covariances, weights)[0] == _reference_hdr_levels(x, finite, covariances, weights)[0]
+    assert hdr_levels(x, finite, covariances, weights)[0] == calibration._hdr_levels_numpy(
+        x, finite, covariances, weights)[0]
     assert hdr_levels(x, finite, covariances, weights)[0] > 0.9
 
 
