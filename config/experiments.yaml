@@ -14,7 +14,7 @@
 
 runs: 100               # the paper's part: runs per scenario x planner (paper: 100); range >= 1
 # base seed of both parts, run i uses seed + i; null: each scenario's seed. 20000: seeds no tuning or validation run of
-# this project used (the first wave tuned on 0-99, the sweeps on 1000+, their validation used 5000+;
+# this project used (the first wave tuned on 0-99, the sweeps on 1000+ and 30000+, their checks used 5000+ and 40000+;
 # docs/results/sweep.md); range >= 0
 seed: 20000
 jobs: 2                 # parallel run processes (0: one per CPU); range >= 0

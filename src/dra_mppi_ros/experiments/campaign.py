@@ -97,7 +97,8 @@ EXPERIMENTS_SCHEMA = Schema(
         "runs": Field("int", 100, "the paper's part: runs per scenario x planner (paper: 100)", minimum=1),
         "seed": Field("int", 20000, "base seed of both parts, run i uses seed + i; null: each scenario's seed. 20000: "
                       "seeds no tuning or validation run of this project used (the first wave tuned on 0-99, the "
-                      "sweeps on 1000+, their validation used 5000+; docs/results/sweep.md)", minimum=0, nullable=True),
+                      "sweeps on 1000+ and 30000+, their checks used 5000+ and 40000+; docs/results/sweep.md)",
+                      minimum=0, nullable=True),
         "jobs": Field("int", 2, "parallel run processes (0: one per CPU)", minimum=0),
         "planners": Field("list", ["dra_mppi", "vanilla_mppi", "sh_mpc", "frenet"],
                           "the paper's part: registered planners (default: the paper's four, Tables I and II)",
