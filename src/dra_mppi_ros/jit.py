@@ -8,7 +8,8 @@ instead of compiling), or in memory where numba cannot place a cache (a read-onl
 
 from __future__ import annotations
 
-from typing import Callable, TypeVar
+import logging
+from typing import Any, Callable, Dict, Optional, TypeVar
 
 K = TypeVar("K")
 
@@ -23,3 +24,17 @@ def compile_cached(jit: Callable[[bool], K], warm_up: Callable[[K], None]) -> K:
         kernel = jit(False)
         warm_up(kernel)
     return kernel
+
+
+def optional_kernel(state: Dict[str, Any], load: Callable[[], K], label: str, fallback: str,
+                    log: logging.Logger) -> Optional[K]:
+    """``load()`` once per process, kept in ``state["kernel"]``; None when numba is not importable or cannot
+    compile here (the reason logged once at debug level, and the caller runs its ``fallback`` path)."""
+    if "kernel" not in state:
+        try:
+            state["kernel"] = load()
+        except Exception as error:  # ImportError, or any numba compilation failure
+            log.debug("%s: numba kernel unavailable (%s: %s); using the %s path", label, type(error).__name__,
+                      error, fallback)
+            state["kernel"] = None
+    return state["kernel"]

@@ -41,6 +41,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from dra_mppi_ros.evaluation.predictions import COVERAGE_STEPS, PredictionStep
+from dra_mppi_ros.jit import optional_kernel
 from dra_mppi_ros.prediction.noise_model import motion_noise_covariances
 
 #: Probability levels of the regions whose coverage is reported.
@@ -210,16 +211,13 @@ def _compiled_kernel() -> Optional[Callable[..., None]]:
     """The compiled kernel of :mod:`.hdr_kernel` (compiled or loaded from numba's cache once per process), or
     None when numba is not importable or cannot compile here (the reason is logged once at debug level and the
     numpy path runs)."""
-    if "kernel" not in _KERNEL_STATE:
-        try:
-            from dra_mppi_ros.evaluation.hdr_kernel import compile_kernel
+    return optional_kernel(_KERNEL_STATE, _compile_hdr, "hdr_levels", "numpy", _LOG)
 
-            _KERNEL_STATE["kernel"] = compile_kernel()
-        except Exception as error:  # ImportError, or any numba compilation failure
-            _LOG.debug("hdr_levels: numba kernel unavailable (%s: %s); using the numpy path",
-                       type(error).__name__, error)
-            _KERNEL_STATE["kernel"] = None
-    return _KERNEL_STATE["kernel"]  # type: ignore[return-value]
+
+def _compile_hdr() -> Callable[..., None]:
+    from dra_mppi_ros.evaluation.hdr_kernel import compile_kernel
+
+    return compile_kernel()
 
 
 def coverage_counts(steps: Sequence[PredictionStep], crowd_stamps: np.ndarray, crowd_positions: np.ndarray,

@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any, Dict, Optional, Tuple, Union
 import numpy as np
 import torch
 
+from dra_mppi_ros.jit import optional_kernel
 from dra_mppi_ros.risk import disc_mass
 from dra_mppi_ros.risk.estimator import RiskEstimator
 from dra_mppi_ros.risk.inputs import MIN_STD, MixtureInputs
@@ -114,15 +115,13 @@ def _cpu_array(tensor: torch.Tensor) -> np.ndarray:
 def cpu_kernel() -> Optional[Kernels]:
     """The compiled CPU kernel of :mod:`.exact_kernel` (compiled once per process, at the first estimator's
     construction), or None when numba is not importable or cannot compile here (then the torch path runs)."""
-    if "kernel" not in _KERNEL_STATE:
-        try:
-            from dra_mppi_ros.risk.exact_kernel import compile_kernel
+    return optional_kernel(_KERNEL_STATE, _compile_exact, "exact", "torch", _LOG)
 
-            _KERNEL_STATE["kernel"] = compile_kernel()
-        except Exception as error:  # ImportError, or any numba compilation failure
-            _LOG.debug("exact: numba kernel unavailable (%s: %s); using the torch path", type(error).__name__, error)
-            _KERNEL_STATE["kernel"] = None
-    return _KERNEL_STATE["kernel"]
+
+def _compile_exact() -> Kernels:
+    from dra_mppi_ros.risk.exact_kernel import compile_kernel
+
+    return compile_kernel()
 
 
 def _tables() -> Tuple[np.ndarray, ...]:

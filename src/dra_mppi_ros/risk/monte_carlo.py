@@ -59,6 +59,7 @@ from typing import Callable, Dict, Optional, Tuple, Union
 import numpy as np
 import torch
 
+from dra_mppi_ros.jit import optional_kernel
 from dra_mppi_ros.risk.disc_mass import principal_axes
 from dra_mppi_ros.risk.estimator import RiskEstimator
 from dra_mppi_ros.risk.inputs import MIN_STD, MixtureInputs
@@ -84,16 +85,13 @@ def cpu_kernel() -> Optional[Callable[..., None]]:
     """The compiled CPU kernel of :mod:`.monte_carlo_kernel` (compiled once per process, at the first
     estimator's construction), or None when numba is not importable or cannot compile here (the
     reason is logged once at debug level and the torch path is used)."""
-    if "kernel" not in _KERNEL_STATE:
-        try:
-            from dra_mppi_ros.risk.monte_carlo_kernel import compile_kernel
+    return optional_kernel(_KERNEL_STATE, _compile_monte_carlo, "monte_carlo", "torch", _LOG)
 
-            _KERNEL_STATE["kernel"] = compile_kernel()
-        except Exception as error:  # ImportError, or any numba compilation failure
-            _LOG.debug("monte_carlo: numba kernel unavailable (%s: %s); using the torch path",
-                       type(error).__name__, error)
-            _KERNEL_STATE["kernel"] = None
-    return _KERNEL_STATE["kernel"]  # type: ignore[return-value]
+
+def _compile_monte_carlo() -> Callable[..., None]:
+    from dra_mppi_ros.risk.monte_carlo_kernel import compile_kernel
+
+    return compile_kernel()
 
 
 class MonteCarloEstimator(RiskEstimator):
