@@ -23,6 +23,8 @@ from dra_mppi_ros.types import AgentSnapshot, MixturePrediction, StatusCode
 #: PlannerStatus.status codes by the diagnostics' status labels (:class:`~dra_mppi_ros.types.StatusCode`).
 STATUS_CODES = {code.label: int(code) for code in StatusCode}
 
+_UNKNOWN_COVARIANCE = np.zeros(4)  # an agent's unknown 2x2 covariance, row-major (copied into each message)
+
 
 def to_nanoseconds(t: float) -> int:
     """Float seconds -> integer nanoseconds (rounded): the one conversion of every stamp and receive time."""
@@ -161,8 +163,8 @@ class MessageCodec:
     def agent(self, state: Any) -> Any:
         """An :class:`~dra_mppi_ros.types.AgentState` -> ``dra_mppi_ros/Agent`` (unknown covariances: zeros)."""
         vel = state.velocity
-        pcov = state.position_covariance if state.position_covariance is not None else np.zeros(4)
-        vcov = state.velocity_covariance if state.velocity_covariance is not None else np.zeros(4)
+        pcov = state.position_covariance if state.position_covariance is not None else _UNKNOWN_COVARIANCE
+        vcov = state.velocity_covariance if state.velocity_covariance is not None else _UNKNOWN_COVARIANCE
         return self._type("dra_mppi_ros/Agent")(
             id=int(state.id),
             type=state.type or "",

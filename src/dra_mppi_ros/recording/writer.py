@@ -15,6 +15,7 @@ import numpy as np
 from rosbags.rosbag1 import Writer
 
 from dra_mppi_ros.codec import MessageCodec, to_nanoseconds
+from dra_mppi_ros.recording.packed import PackedCodec
 from dra_mppi_ros.recording.topics import EVALUATION_TOPICS, TOPICS, rosbags_type
 from dra_mppi_ros.recording.typestore import project_typestore
 from dra_mppi_ros.types import AgentSnapshot, MixturePrediction
@@ -61,6 +62,7 @@ class RunRecorder:
             os.remove(self.active_path)  # a stale partial bag; rosbags refuses to overwrite
         self.msgs = MessageFactory(typestore)
         self.store = self.msgs.store
+        self._packed = PackedCodec(self.store)  # the same codec, building ROS 1 bytes (AgentArray topics)
         self._writer = Writer(self.active_path)
         self._writer.open()
         self._connections: Dict[str, Any] = {}  # topic -> (connection, rosbags type name)
@@ -77,6 +79,10 @@ class RunRecorder:
         conn, typename = self._connections[topic]
         self._writer.write(conn, to_nanoseconds(t), self.store.serialize_ros1(message, typename))
 
+    def write_serialised(self, topic: str, t: float, data: bytes) -> None:
+        """Write a message already serialised (ROS 1 bytes of the topic's type) at ``t``."""
+        self._writer.write(self._connections[topic][0], to_nanoseconds(t), data)
+
     # Convenience wrappers, one per contract topic ------------------------------------------------
     def scenario(self, t: float, yaml_text: str) -> None:
         self.write("/scenario", t, self.msgs.string(yaml_text))
@@ -88,7 +94,9 @@ class RunRecorder:
         self.write("/cmd_vel", t, self.msgs.twist(v, 0.0, omega))
 
     def agents(self, topic: str, snapshot: AgentSnapshot) -> None:
-        self.write(topic, snapshot.stamp, self.msgs.agent_array(snapshot))
+        # The codec's AgentArray built straight as bytes (recording/packed.py): the bytes of
+        # ``write(topic, t, self.msgs.agent_array(snapshot))``, about half the time.
+        self.write_serialised(topic, snapshot.stamp, self._packed.agent_array(snapshot))
 
     def detections(self, t: float, positions: np.ndarray, frame_id: str = "odom") -> None:
         self.write("/pedestrians/detections", t, self.msgs.pose_array(t, positions, frame_id))

@@ -1,0 +1,105 @@
+"""The recorder's packed AgentArray (recording/packed.py) is byte for byte rosbags' serialisation of the codec's
+message, and a recorded bag holds exactly those bytes."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+from rosbags.rosbag1 import Reader
+
+from dra_mppi_ros.recording.packed import PackedCodec, packed_classes
+from dra_mppi_ros.recording.writer import MessageFactory, RunRecorder
+from dra_mppi_ros.types import AgentSnapshot, AgentState
+
+TYPE = "dra_mppi_ros/msg/AgentArray"
+TYPES = ["pedestrian", "", "ÄgÉnt-β 人", "x" * 300]
+
+
+@pytest.fixture(scope="module")
+def codecs():
+    factory = MessageFactory()
+    return factory, PackedCodec(factory.store)
+
+
+def _reference(factory, snapshot) -> bytes:
+    return bytes(factory.store.serialize_ros1(factory.agent_array(snapshot), TYPE))
+
+
+def _random_snapshot(rng, n: int) -> AgentSnapshot:
+    agents = []
+    for _ in range(n):
+        scale = 10.0 ** rng.integers(-12, 300)
+        velocity = rng.normal(size=2) * scale if rng.random() < 0.7 else np.zeros(2)
+        if rng.random() < 0.2:
+            velocity = np.array([1e-7, -1e-7])  # below the yaw threshold
+        agents.append(AgentState(
+            id=int(rng.integers(0, 2 ** 63)) * int(rng.integers(1, 3)),  # up to ~2**64
+            position=rng.normal(size=2) * scale,
+            velocity=velocity,
+            radius=float(rng.choice([0.0, -0.5, 0.3, 1e300, -1e-300])),
+            position_covariance=rng.normal(size=(2, 2)) if rng.random() < 0.5 else None,
+            velocity_covariance=rng.normal(size=(2, 2)) * 1e200 if rng.random() < 0.5 else None,
+            type=TYPES[int(rng.integers(len(TYPES)))],
+        ))
+    frame = ["odom", "", "map/ü"][int(rng.integers(3))]
+    stamp = float(rng.choice([0.0, 1e-9, 0.05 * int(rng.integers(0, 10 ** 6)), 2.0 ** 31 - 1.0]))
+    return AgentSnapshot(stamp, agents, frame)
+
+
+def test_packed_bytes_equal_rosbags_for_many_snapshots(codecs):
+    factory, packed = codecs
+    rng = np.random.default_rng(20240601)
+    for k in range(400):
+        snapshot = _random_snapshot(rng, int(rng.integers(0, 20)) if k else 0)
+        assert packed.agent_array(snapshot) == _reference(factory, snapshot), k
+
+
+def test_packed_bytes_special_values(codecs):
+    factory, packed = codecs
+    agents = [
+        AgentState(0, [0.0, -0.0], [0.0, 0.0], 0.0, type=""),
+        AgentState(2 ** 64 - 1, [np.inf, -np.inf], [np.nan, 1.0], np.nan, np.full((2, 2), -np.inf), np.eye(2)),
+        AgentState(7, [-1e308, 5e-324], [-3.0, 4.0], 0.3, type="ped\x00estrian\n"),
+    ]
+    for snapshot in (AgentSnapshot(0.0), AgentSnapshot(12.3456789, agents, "odom"), AgentSnapshot(3.0, agents[:1], "")):
+        assert packed.agent_array(snapshot) == _reference(factory, snapshot)
+
+
+def test_packed_rejects_what_rosbags_rejects(codecs):
+    factory, packed = codecs
+    for bad in (AgentState(-1, [0, 0], [0, 0]), AgentState(2 ** 64, [0, 0], [0, 0])):
+        snapshot = AgentSnapshot(1.0, [bad])
+        with pytest.raises(struct.error):
+            _reference(factory, snapshot)
+        with pytest.raises(struct.error):
+            packed.agent_array(snapshot)
+    with pytest.raises(ValueError):
+        packed.agent_array(AgentSnapshot(-1.0))  # the codec's own check, both backends
+
+
+def test_packed_builders_need_every_field(codecs):
+    factory, _ = codecs
+    point = packed_classes(factory.store)("geometry_msgs/Point")
+    assert point(x=1.0, y=2.0, z=3.0) == bytes(factory.store.serialize_ros1(
+        factory.T["geometry_msgs/msg/Point"](x=1.0, y=2.0, z=3.0), "geometry_msgs/msg/Point"))
+    with pytest.raises(TypeError):
+        point(x=1.0, y=2.0)
+    with pytest.raises(TypeError):
+        point(1.0, 2.0, 3.0)
+
+
+def test_recorded_bag_holds_the_codec_bytes(codecs, tmp_path):
+    factory, _ = codecs
+    rng = np.random.default_rng(5)
+    snapshots = [_random_snapshot(rng, n) for n in (0, 1, 16, 3)]
+    for k, snapshot in enumerate(snapshots):
+        snapshot.stamp = 0.05 * (k + 1)  # the bag reads back in time order
+    path = tmp_path / "agents.bag"
+    with RunRecorder(str(path), topics=["/pedestrians/ground_truth"]) as rec:
+        for snapshot in snapshots:
+            rec.agents("/pedestrians/ground_truth", snapshot)
+    with Reader(path) as reader:
+        raws = [bytes(raw) for _, _, raw in reader.messages()]
+    assert raws == [_reference(factory, s) for s in snapshots]
