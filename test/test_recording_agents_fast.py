@@ -103,3 +103,32 @@ def test_recorded_bag_holds_the_codec_bytes(codecs, tmp_path):
     with Reader(path) as reader:
         raws = [bytes(raw) for _, _, raw in reader.messages()]
     assert raws == [_reference(factory, s) for s in snapshots]
+
+
+class _StoreWithoutFieldDefinitions:
+    """A type store as rosbags releases before the Typestore API give it: no ``fielddefs``."""
+
+    def __init__(self, store) -> None:
+        self._store = store
+
+    def __getattr__(self, name):
+        if name == "fielddefs":
+            raise AttributeError(name)
+        return getattr(self._store, name)
+
+
+def test_a_store_without_field_definitions_records_the_same_bytes(codecs, tmp_path):
+    factory, _ = codecs
+    rng = np.random.default_rng(6)
+    snapshots = [_random_snapshot(rng, n) for n in (2, 0, 5)]
+    for k, snapshot in enumerate(snapshots):
+        snapshot.stamp = 0.05 * (k + 1)
+    path = tmp_path / "agents_objects.bag"
+    with RunRecorder(str(path), topics=["/pedestrians/ground_truth"],
+                     typestore=_StoreWithoutFieldDefinitions(factory.store)) as rec:
+        assert rec._packed is None  # the object path
+        for snapshot in snapshots:
+            rec.agents("/pedestrians/ground_truth", snapshot)
+    with Reader(path) as reader:
+        raws = [bytes(raw) for _, _, raw in reader.messages()]
+    assert raws == [_reference(factory, s) for s in snapshots]

@@ -62,7 +62,9 @@ class RunRecorder:
             os.remove(self.active_path)  # a stale partial bag; rosbags refuses to overwrite
         self.msgs = MessageFactory(typestore)
         self.store = self.msgs.store
-        self._packed = PackedCodec(self.store)  # the same codec, building ROS 1 bytes (AgentArray topics)
+        # the same codec, building ROS 1 bytes (AgentArray topics); a type store without field definitions
+        # (rosbags releases before the Typestore API) keeps the object path
+        self._packed = PackedCodec(self.store) if hasattr(self.store, "fielddefs") else None
         self._writer = Writer(self.active_path)
         self._writer.open()
         self._connections: Dict[str, Any] = {}  # topic -> (connection, rosbags type name)
@@ -96,7 +98,10 @@ class RunRecorder:
     def agents(self, topic: str, snapshot: AgentSnapshot) -> None:
         # The codec's AgentArray built straight as bytes (recording/packed.py): the bytes of
         # ``write(topic, t, self.msgs.agent_array(snapshot))``, about half the time.
-        self.write_serialised(topic, snapshot.stamp, self._packed.agent_array(snapshot))
+        if self._packed is None:
+            self.write(topic, snapshot.stamp, self.msgs.agent_array(snapshot))
+        else:
+            self.write_serialised(topic, snapshot.stamp, self._packed.agent_array(snapshot))
 
     def detections(self, t: float, positions: np.ndarray, frame_id: str = "odom") -> None:
         self.write("/pedestrians/detections", t, self.msgs.pose_array(t, positions, frame_id))
