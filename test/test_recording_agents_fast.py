@@ -132,3 +132,44 @@ def test_a_store_without_field_definitions_records_the_same_bytes(codecs, tmp_pa
     with Reader(path) as reader:
         raws = [bytes(raw) for _, _, raw in reader.messages()]
     assert raws == [_reference(factory, s) for s in snapshots]
+
+
+def _record_every_topic(path, typestore=None) -> list:
+    """Every RunRecorder wrapper once or more (random values), then the bag's raw messages in order."""
+    from dra_mppi_ros.recording.topics import EVALUATION_TOPICS
+    from dra_mppi_ros.types import MixturePrediction
+
+    rng = np.random.default_rng(11)
+    topics = list(EVALUATION_TOPICS)
+    with RunRecorder(str(path), topics=topics, typestore=typestore) as rec:
+        rec.scenario(0.0, "name: ünïcode\nrobot: {goal: [1, 2]}\n")
+        for k in range(1, 6):
+            t = 0.2 * k
+            rec.odom(t, rng.normal(size=5) * 10.0 ** k, "odom" if k % 2 else "map")
+            rec.cmd_vel(t, float(rng.normal()), float(rng.normal()))
+            for topic in ("/pedestrians/ground_truth", "/pedestrians/tracked"):
+                snapshot = _random_snapshot(rng, k)
+                snapshot.stamp = t
+                rec.agents(topic, snapshot)
+            rec.detections(t, rng.normal(size=(k - 1, 2)))
+            n, modes, steps = k - 1, 1 + k % 3, 4
+            weights = rng.random((n, modes))
+            rec.predictions(MixturePrediction(np.arange(n) * 7, rng.random(n), rng.normal(size=(n, modes, steps, 2)),
+                                              np.tile(np.eye(2) * rng.random(), (n, modes, steps, 1, 1)),
+                                              weights / weights.sum(1, keepdims=True), 0.2, t))
+            rec.status(t, dict(planner="dra_mppi", status=["ok", "braking", 2][k % 3], reason="β %d" % k,
+                               compute_time=rng.random(), cp_first=rng.random(), steps_over_threshold=k,
+                               num_samples=400, prediction_age=-1.0, command=(0.5 * k, -0.1 * k)))
+            rec.plan(t, rng.normal(size=(1 + k, 5)))
+    with Reader(path) as reader:
+        return [(c.topic, ts, bytes(raw)) for c, ts, raw in reader.messages()]
+
+
+def test_every_topic_packed_equals_the_object_path(codecs, tmp_path):
+    from dra_mppi_ros.recording.topics import EVALUATION_TOPICS
+
+    factory, _ = codecs
+    packed = _record_every_topic(tmp_path / "packed.bag")
+    objects = _record_every_topic(tmp_path / "objects.bag", _StoreWithoutFieldDefinitions(factory.store))
+    assert len(packed) == 1 + 5 * 8 and {topic for topic, _, _ in packed} == set(EVALUATION_TOPICS)
+    assert packed == objects

@@ -16,7 +16,7 @@ come from the one codec. What is written here is only the ROS 1 wire encoding of
 Chosen over (a) faster message objects in the codec itself (cached sub-objects would be shared, mutable
 genpy messages on the live path, and rosbags would still serialise each object) and over a serialiser fed
 straight from an :class:`~dra_mppi_ros.types.AgentSnapshot` (that would restate the codec's value rules).
-Used only by :class:`~dra_mppi_ros.recording.writer.RunRecorder` for AgentArray topics;
+Used only by :class:`~dra_mppi_ros.recording.writer.RunRecorder`, for every topic it writes;
 ``test/test_recording_agents_fast.py`` checks its bytes against rosbags' ``serialize_ros1`` of the rosbags
 codec's message for many snapshots. Types with field kinds the codec never produces (arrays of primitives
 other than ``float64``, arrays of strings) raise ``NotImplementedError`` when their builder is requested.

@@ -85,36 +85,41 @@ class RunRecorder:
         """Write a message already serialised (ROS 1 bytes of the topic's type) at ``t``."""
         self._writer.write(self._connections[topic][0], to_nanoseconds(t), data)
 
+    def _record(self, topic: str, t: float, build: str, *args: Any) -> None:
+        """Write the codec's message ``build(*args)`` (a :class:`MessageCodec` method) on ``topic`` at ``t``:
+        built straight as ROS 1 bytes by the packed codec (recording/packed.py; the same bytes as
+        ``write(topic, t, self.msgs.<build>(*args))``, in about half the time), or as rosbags objects where
+        the type store has no field definitions."""
+        if self._packed is None:
+            self.write(topic, t, getattr(self.msgs, build)(*args))
+        else:
+            self.write_serialised(topic, t, getattr(self._packed, build)(*args))
+
     # Convenience wrappers, one per contract topic ------------------------------------------------
     def scenario(self, t: float, yaml_text: str) -> None:
-        self.write("/scenario", t, self.msgs.string(yaml_text))
+        self._record("/scenario", t, "string", yaml_text)
 
     def odom(self, t: float, state: Sequence[float], frame_id: str = "odom") -> None:
-        self.write("/odom", t, self.msgs.odometry(t, state, frame_id))
+        self._record("/odom", t, "odometry", t, state, frame_id)
 
     def cmd_vel(self, t: float, v: float, omega: float) -> None:
-        self.write("/cmd_vel", t, self.msgs.twist(v, 0.0, omega))
+        self._record("/cmd_vel", t, "cmd_vel", v, omega)
 
     def agents(self, topic: str, snapshot: AgentSnapshot) -> None:
-        # The codec's AgentArray built straight as bytes (recording/packed.py): the bytes of
-        # ``write(topic, t, self.msgs.agent_array(snapshot))``, about half the time.
-        if self._packed is None:
-            self.write(topic, snapshot.stamp, self.msgs.agent_array(snapshot))
-        else:
-            self.write_serialised(topic, snapshot.stamp, self._packed.agent_array(snapshot))
+        self._record(topic, snapshot.stamp, "agent_array", snapshot)
 
     def detections(self, t: float, positions: np.ndarray, frame_id: str = "odom") -> None:
-        self.write("/pedestrians/detections", t, self.msgs.pose_array(t, positions, frame_id))
+        self._record("/pedestrians/detections", t, "pose_array", t, positions, frame_id)
 
     def predictions(self, prediction: MixturePrediction, t: Optional[float] = None) -> None:
-        self.write("/pedestrians/predictions", prediction.stamp if t is None else t,
-                   self.msgs.prediction_array(prediction))
+        self._record("/pedestrians/predictions", prediction.stamp if t is None else t, "prediction_array",
+                     prediction)
 
     def status(self, t: float, fields: Mapping[str, Any], frame_id: str = "odom") -> None:
-        self.write("/planner/status", t, self.msgs.planner_status(t, fields, frame_id))
+        self._record("/planner/status", t, "planner_status", t, fields, frame_id)
 
     def plan(self, t: float, states: np.ndarray, frame_id: str = "odom") -> None:
-        self.write("/planner/plan", t, self.msgs.path(t, states, frame_id))
+        self._record("/planner/plan", t, "path", t, states, frame_id)
 
     def close(self, complete: bool = True) -> None:
         """Close the bag (writes its index); ``complete``: rename it to :attr:`path`, else it stays
