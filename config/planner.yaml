@@ -85,11 +85,6 @@ cost:
   # boxed in (every sample over sigma) takes the least likely collision, not the fewest violating steps (0: the paper;
   # 20000 = risk_hard / sigma: CP 0.1 over sigma costs a violating step); range >= 0
   risk_excess: 20000.0
-  # when every sample exceeds sigma over the strict steps (boxed in), risk_excess also weighs (CP_t - sigma)_+ of the
-  # steps after them up to this many (15: 3 s): the least likely collision over the next seconds, not over the first
-  # second only, where standing still always wins and an oncoming pedestrian walks into the robot; a robot not boxed in
-  # is unaffected (0: off, the paper); range >= 0
-  risk_boxed_steps: 0
   risk_tail_hard: 0.0           # cost per step with CP above the threshold beyond risk_strict_steps; range >= 0
   # soft and tail risk of step t weighted by risk_discount^(t-1) (1: the paper); range [0, 1]
   risk_discount: 0.85

@@ -61,7 +61,6 @@ cost:
   risk_strict_steps: null  # sigma a constraint over the first N steps only (null: all T, the paper)
   risk_tail_hard: 0.0      # per step with CP > sigma beyond risk_strict_steps
   risk_excess: 0.0         # per unit of CP above sigma in the strict steps (0: the paper)
-  risk_boxed_steps: 0      # boxed in: risk_excess also over the steps up to N (0: off, the paper)
   risk_discount: 1.0       # soft/tail risk of step t weighted by gamma^(t-1) (1: the paper)
   risk_speed: 0.0          # per (CP x m/s) per strict step: slow where a collision is likely (0: the paper)
   wall_hard: 1000.0        # per step inside the wall margin

@@ -77,23 +77,3 @@ def test_risk_excess_prefers_the_least_likely_collision_when_boxed_in():
     assert torch.equal(risk_profile_cost(beyond, 0.05, weights(risk_strict_steps=5, risk_excess=1e4))[0],
                        risk_profile_cost(beyond, 0.05, weights(risk_strict_steps=5))[0])
     assert weights()["risk_excess"] == 0.0
-
-
-def test_risk_boxed_steps_weighs_the_next_seconds_only_when_boxed_in():
-    """Boxed in (every sample over sigma): standing still (slight excess now, the pedestrian arrives at steps
-    6-9) beats evading (more excess now, none later) over the strict steps alone; with risk_boxed_steps 10 the
-    evasion, the less likely collision, wins. With one sample under sigma the term is absent."""
-    cp = torch.zeros(2, 12)
-    cp[0, :5] = 0.06
-    cp[0, 5:9] = 0.9    # stand still: the oncoming pedestrian arrives
-    cp[1, :5] = 0.12    # evade: riskier first second, clear afterwards
-    base = weights(risk_strict_steps=5, risk_soft=0.0, risk_excess=20000.0)
-    strict_only, violates = risk_profile_cost(cp, 0.05, base)
-    assert violates.all() and strict_only[0] < strict_only[1]
-    boxed, again = risk_profile_cost(cp, 0.05, dict(base, risk_boxed_steps=10))
-    assert boxed[1] < boxed[0] and torch.equal(again, violates)
-    assert torch.allclose(boxed - strict_only, torch.tensor([20000 * 4 * 0.85, 0.0]))
-    free = torch.cat([cp, torch.zeros(1, 12)])  # a third sample under sigma: not boxed in
-    assert torch.equal(risk_profile_cost(free, 0.05, dict(base, risk_boxed_steps=10))[0],
-                       risk_profile_cost(free, 0.05, base)[0])
-    assert not weights().get("risk_boxed_steps")  # the paper has none

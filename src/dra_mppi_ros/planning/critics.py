@@ -221,11 +221,6 @@ def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any]) 
     by its size (an exact L1 penalty), not only by the count of violating steps. When every sample exceeds sigma
     (boxed in), the count alone prefers two steps at CP 0.9 to three at 0.06; with the excess term the robot
     takes the rollout that is least likely to collide. Rollouts under sigma pay nothing for it.
-
-    ``risk_boxed_steps`` (> ``risk_strict_steps``): when every sample violates (boxed in), the excess of steps
-    ``risk_strict_steps .. risk_boxed_steps - 1`` is added too, to every sample alike: the least likely collision
-    over the next seconds. Over the first second alone, standing still always wins, and a pedestrian still
-    walking at the robot hits it. A step where some sample keeps under sigma is unaffected.
     """
     steps = cp.shape[1]
     strict = w.get("risk_strict_steps")
@@ -244,13 +239,6 @@ def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any]) 
     if excess > 0.0 and strict:
         cost = cost + excess * torch.clamp(cp[:, :strict] - threshold, min=0.0).sum(dim=1)
     violates = over[:, :strict].any(dim=1) if strict else torch.zeros_like(over[:, 0])
-    boxed = min(int(w.get("risk_boxed_steps") or 0), steps)
-    if excess > 0.0 and strict and boxed > strict:
-        # boxed in (every sample over sigma): the excess of the next seconds too, so that the robot takes the
-        # least likely collision over them (standing still is the least risky first second; an oncoming
-        # pedestrian then walks into it). torch.where: no host sync on a GPU.
-        later = excess * torch.clamp(cp[:, strict:boxed] - threshold, min=0.0).sum(dim=1)
-        cost = cost + torch.where(violates.all(), later, torch.zeros_like(later))
     return cost, violates
 
 
