@@ -52,8 +52,9 @@ out: results/bags       # bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.ba
 results: RESULTS.md     # the report (tables, targets, figures, commit, machine, date)
 plots: docs/results     # box plots and CSV tables referenced from the report (committed)
 # one run's wall time in one of 2 processes by planner (s), for the first estimate (measured here, the full campaign of
-# 2026-12-20: the means over its runs); a planner not listed: the largest
-seconds_per_run: {dra_mppi: 1.8, vanilla_mppi: 1.5, sh_mpc: 4.2, frenet: 2.6}
+# 2026-12-20: the means over its runs; dra_mppi at K = 1000 from the K sweep, 1.9 -> 2.4 s); a planner not listed: the
+# largest
+seconds_per_run: {dra_mppi: 2.3, vanilla_mppi: 1.5, sh_mpc: 4.2, frenet: 2.6}
 # one bag's scoring time in one process (s), for the estimate (measured here: 3614 bags in 6 min, 2 processes);
 # range >= 0
 seconds_per_score: 0.2

@@ -20,7 +20,9 @@ dtype: float32                  # torch dtype; one of: float32, float64
 # oversubscription; range >= 1
 threads: 1
 seed: 0                         # seed of the Halton set and of the Monte Carlo estimator; range >= 0
-num_samples: 400                # K rollouts per step, brake and warm-start samples included (paper: 400); range >= 3
+# K rollouts per step, brake and warm-start samples included (paper: 400; 1000: 295 / 300 against 290 / 300 successes on
+# fresh seeds 40000-40099, docs/results/sweep.md, ~10 ms a step on one CPU thread); range >= 3
+num_samples: 1000
 horizon: 20                     # T steps (paper: 20); range >= 2
 dt: 0.2                         # step length [s] (paper: 0.2); range >= 0.001
 n_mc: 20000                     # Monte Carlo points per step for monte_carlo (paper: 20000); range >= 1

@@ -39,7 +39,10 @@ def test_cruise_at_v_ref_when_v_max_equals_v_ref():
     loose = empty_run("planner.yaml", 2.5)  # v_max above v_ref: the reference cruise
     tight = empty_run("planner.yaml", 2.0)
     assert 18.0 < loose < 19.0
-    assert tight < loose + 0.3  # measured 18.75 s vs 18.55 s
+    # 34.5 m at exactly v_ref, with the start's acceleration and the goal's deceleration (goal_decel), is ~18.5 s;
+    # measured 18.55 s (tight) vs 18.25 s (loose: the samples' average a little above v_ref) at K = 1000, 18.75 vs
+    # 18.55 s at K = 400; the paper's linear penalty gives 20.5 s (below)
+    assert tight < 18.8 and tight < loose + 0.4
 
 
 def test_paper_configuration_keeps_the_old_linear_penalty_and_its_bias():

@@ -122,10 +122,11 @@ EXPERIMENTS_SCHEMA = Schema(
                      "bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)"),
         "results": Field("str", "RESULTS.md", "the report (tables, targets, figures, commit, machine, date)"),
         "plots": Field("str", "docs/results", "box plots and CSV tables referenced from the report (committed)"),
-        "seconds_per_run": Field("dict", {"dra_mppi": 1.8, "vanilla_mppi": 1.5, "sh_mpc": 4.2, "frenet": 2.6},
+        "seconds_per_run": Field("dict", {"dra_mppi": 2.3, "vanilla_mppi": 1.5, "sh_mpc": 4.2, "frenet": 2.6},
                                  "one run's wall time in one of 2 processes by planner (s), for the first estimate "
-                                 "(measured here, the full campaign of 2026-12-20: the means over its runs); a "
-                                 "planner not listed: the largest"),
+                                 "(measured here, the full campaign of 2026-12-20: the means over its runs; "
+                                 "dra_mppi at K = 1000 from the K sweep, 1.9 -> 2.4 s); a planner not listed: the "
+                                 "largest"),
         "seconds_per_score": Field("float", 0.2, "one bag's scoring time in one process (s), for the estimate "
                                    "(measured here: 3614 bags in 6 min, 2 processes)", minimum=0.0),
         "clear_margin": Field("float", 10.0, "'clearly higher' success rate in the report's checks: at least this many "
