@@ -58,4 +58,7 @@ seconds_per_run: {dra_mppi: 2.3, vanilla_mppi: 1.5, sh_mpc: 4.2, frenet: 2.6}
 # one bag's scoring time in one process (s), for the estimate (measured here: 3614 bags in 6 min, 2 processes);
 # range >= 0
 seconds_per_score: 0.2
+# one bag's size on disk (MB), for the free-space check before the runs (measured here: 3614 bags of the full campaign,
+# 15.3 GB, 4.2 MB each on average); range >= 0
+megabytes_per_bag: 4.5
 clear_margin: 10.0      # 'clearly higher' success rate in the report's checks: at least this many points; range >= 0

@@ -570,3 +570,41 @@ def test_a_scenario_without_runs_still_has_its_targets_as_no_data():
     rows = target_rows([("stress_dense_20", True)], [], {})
     assert rows and all(r.result == NO_DATA for r in rows)
     assert any("Fisher" in r.target for r in rows) is False  # pedestrians unknown without runs
+
+
+def test_a_campaign_that_would_fill_the_disk_stops_before_the_first_run(tmp_path, monkeypatch, capsys):
+    """The bags of the runs to make (megabytes_per_bag each) must fit the bag folder's file system: else one
+    clear line and status 2 before any run; --ignore-disk-space runs anyway."""
+    import collections
+
+    from dra_mppi_ros import output_paths
+    from dra_mppi_ros.experiments import campaign as campaign_module
+
+    usage = collections.namedtuple("usage", "total used free")
+    monkeypatch.setattr(output_paths.shutil, "disk_usage", lambda path: usage(10 ** 12, 10 ** 12 - 20 * 10 ** 6,
+                                                                               20 * 10 ** 6))
+    started = []
+
+    class Reached(Exception):
+        pass
+
+    def run_tasks(tasks, *args, **kwargs):
+        started.append(len(tasks))
+        raise Reached()
+
+    monkeypatch.setattr(campaign_module, "run_tasks", run_tasks)
+    argv = ["--runs", "3", "--scenarios", "corridor_4_unimodal", "--planners", "dra_mppi,vanilla_mppi",
+            "--no-free-runs", "--out", str(tmp_path / "bags" / "new"), "--results", str(tmp_path / "R.md"),
+            "--plots", str(tmp_path / "plots"), "--no-progress", "--jobs", "1"]
+    assert campaign_module.main(argv) == 2  # 6 runs x 4.5 MB = 27 MB > 20 MB free
+    err = capsys.readouterr().err.strip().splitlines()
+    assert not started and len(err) == 1, err  # one line, before the estimate
+    assert err[0].startswith("run_paper_experiments: error: --out %s: 6 runs' bags (4.5 MB each, megabytes_per_bag) "
+                             "need about 27 MB" % (tmp_path / "bags" / "new"))
+    assert "20 MB free" in err[0] and "--ignore-disk-space" in err[0]
+    with pytest.raises(Reached):
+        campaign_module.main(argv + ["--ignore-disk-space"])
+    assert started == [6]
+    with pytest.raises(Reached):  # 2 runs fit
+        campaign_module.main([a if a != "3" else "1" for a in argv])
+    assert started == [6, 2]

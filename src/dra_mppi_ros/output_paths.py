@@ -8,6 +8,7 @@ user, root included, and for read-only mounts.
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from typing import Optional
 
@@ -41,13 +42,32 @@ def check_output_dir(path: Optional[str], option: str) -> None:
     nearest existing ancestor is a writable directory). ``None`` passes. Raises OutputPathError."""
     if path is None:
         return
-    existing = os.path.abspath(path)
-    while not os.path.lexists(existing):
-        existing = os.path.dirname(existing)
+    existing = _nearest_existing(path)
     if not os.path.isdir(existing):
         what = "is not a directory" if existing == os.path.abspath(path) else "%s is not a directory" % existing
         raise OutputPathError("%s %s: %s" % (option, path, what))
     _probe(existing, option, path)
+
+
+def check_free_space(path: str, needed_bytes: float, option: str, what: str) -> None:
+    """The file system that ``path`` (or its nearest existing ancestor) is on has ``needed_bytes`` free for
+    ``what`` (e.g. "412 runs' bags"); raises OutputPathError naming both amounts. A campaign that fills the
+    disk an hour in fails its last runs one by one; this says so before the first."""
+    free = shutil.disk_usage(_nearest_existing(path)).free
+    if free < needed_bytes:
+        raise OutputPathError("%s %s: %s need about %s, and its file system has %s free (free some space, or point "
+                              "%s at a larger disk)" % (option, path, what, _size(needed_bytes), _size(free), option))
+
+
+def _size(n: float) -> str:
+    return "%.1f GB" % (n / 1e9) if n >= 1e8 else "%.0f MB" % (n / 1e6)
+
+
+def _nearest_existing(path: str) -> str:
+    existing = os.path.abspath(path)
+    while not os.path.lexists(existing):
+        existing = os.path.dirname(existing)
+    return existing
 
 
 def _probe(directory: str, option: str, path: str) -> None:
