@@ -73,7 +73,14 @@ from dra_mppi_ros.experiments.runner import (
     task_configs,
 )
 from dra_mppi_ros.experiments.scoring import score_bags_on
-from dra_mppi_ros.output_paths import OutputPathError, check_free_space, check_output_dir, check_output_file
+from dra_mppi_ros.output_paths import (
+    MEGABYTES_PER_BAG,
+    OutputPathError,
+    add_disk_space_argument,
+    check_bag_space,
+    check_output_dir,
+    check_output_file,
+)
 from dra_mppi_ros.simulation.checks import load_scenario
 from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.task.scenario import FREE_RUN_SUFFIX
@@ -129,9 +136,9 @@ EXPERIMENTS_SCHEMA = Schema(
                                  "largest"),
         "seconds_per_score": Field("float", 0.2, "one bag's scoring time in one process (s), for the estimate "
                                    "(measured here: 3614 bags in 6 min, 2 processes)", minimum=0.0),
-        "megabytes_per_bag": Field("float", 4.5, "one bag's size on disk (MB), for the free-space check before the "
-                                   "runs (measured here: 3614 bags of the full campaign, 15.3 GB, 4.2 MB each on "
-                                   "average)", minimum=0.0),
+        "megabytes_per_bag": Field("float", MEGABYTES_PER_BAG, "one bag's size on disk (MB), for the free-space "
+                                   "check before the runs (measured here: 3614 bags of the full campaign, 15.3 GB, "
+                                   "4.2 MB each on average)", minimum=0.0),
         "clear_margin": Field("float", 10.0, "'clearly higher' success rate in the report's checks: at least this many "
                               "points", minimum=0.0),
     }
@@ -614,9 +621,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="no free runs (the duration targets then have no reference: NO DATA)")
     parser.add_argument("--skip-existing", action="store_true", help="do not rerun runs whose bag is complete")
     parser.add_argument("--score-only", action="store_true", help="do not run; score the existing bags")
-    parser.add_argument("--ignore-disk-space", action="store_true",
-                        help="run even when the bag folder's file system has less free space than the runs' bags "
-                             "need (megabytes_per_bag each)")
+    add_disk_space_argument(parser, "megabytes_per_bag")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_backend_arguments(parser)
     return parser
@@ -750,13 +755,11 @@ def campaign(args: argparse.Namespace, argv: Sequence[str], config: Dict[str, An
                       % (score.error_kind, score.error, os.path.basename(path) + REJECTED_SUFFIX), file=sys.stderr)
     tasks, expected, skipped = plan_tasks(parts, config["out"], config["seed"], planner_config, resume, existing)
     reused = {path: score for path, score in existing.items() if not score.failed}
-    if tasks and not args.score_only and not args.ignore_disk_space:
+    if not args.score_only and not args.ignore_disk_space:
         try:
-            per_bag = config["megabytes_per_bag"]
-            check_free_space(config["out"], len(tasks) * per_bag * 1e6, "--out",
-                             "%d runs' bags (%.1f MB each, megabytes_per_bag)" % (len(tasks), per_bag))
+            check_bag_space(config["out"], len(tasks), config["megabytes_per_bag"], "megabytes_per_bag")
         except OutputPathError as exc:
-            print("run_paper_experiments: error: %s; --ignore-disk-space runs anyway" % exc, file=sys.stderr)
+            print("run_paper_experiments: error: %s" % exc, file=sys.stderr)
             return 2
     run_seconds = 0.0
     outcomes: List[Dict[str, Any]] = []

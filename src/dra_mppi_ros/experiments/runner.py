@@ -45,7 +45,7 @@ from dra_mppi_ros.experiments.backends import (
     drive,
     init_worker,
 )
-from dra_mppi_ros.output_paths import OutputPathError, check_output_dir
+from dra_mppi_ros.output_paths import OutputPathError, add_disk_space_argument, check_bag_space, check_output_dir
 from dra_mppi_ros.planning import planner_names
 from dra_mppi_ros.recording.writer import ACTIVE_SUFFIX
 from dra_mppi_ros.simulation.checks import load_scenario
@@ -87,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "is then a function of the scenario, the configurations and the seed alone, "
                              "byte-identical whichever machine or backend ran it")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_disk_space_argument(parser)
     add_backend_arguments(parser)
     return parser
 
@@ -420,6 +421,8 @@ def run_experiments(args: argparse.Namespace) -> int:
         raise ConfigError("--seed: must be >= 0, got %d" % base_seed)
     backend = backend_from_args(args, args.jobs)
     check_output_dir(args.out, "--out")
+    if not args.ignore_disk_space:
+        check_bag_space(args.out, args.runs)
     os.makedirs(args.out, exist_ok=True)
     name = scenario.name
     configs = task_configs(planner_config)

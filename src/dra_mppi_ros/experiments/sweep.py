@@ -43,7 +43,7 @@ import yaml
 
 from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.experiments.backends import BackendError, LocalBackend, add_backend_arguments, backend_from_args
-from dra_mppi_ros.output_paths import OutputPathError, check_output_dir
+from dra_mppi_ros.output_paths import OutputPathError, add_disk_space_argument, check_bag_space, check_output_dir
 
 #: Outcome columns counted per group.
 COUNTED = ("success", "collision", "timeout")
@@ -223,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", required=True, help="output folder (bags, sweep.csv, scores.csv, pareto.png)")
     parser.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_disk_space_argument(parser)
     add_backend_arguments(parser)
     return parser
 
@@ -294,6 +295,8 @@ def run_sweep(args: argparse.Namespace) -> int:
     log = OutcomeLog(lambda o: os.path.join(os.path.dirname(o["bag_path"]),
                                             outcome_log_name(o["scenario"], o["planner"])),
                      os.path.join(args.out, "failures.log"), os.path.join(args.out, "*", "*", "*_outcomes.jsonl"))
+    if not args.ignore_disk_space:
+        check_bag_space(args.out, len(tasks))
     owned = backend if backend is not None else LocalBackend(args.jobs)
     print("sweep: %d configurations x %d scenarios x %d runs = %d runs (%d to run), %d jobs"
           % (len(configs), len(scenarios), args.runs, len(bags), len(tasks), args.jobs), file=sys.stderr)
