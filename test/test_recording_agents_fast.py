@@ -173,3 +173,25 @@ def test_every_topic_packed_equals_the_object_path(codecs, tmp_path):
     objects = _record_every_topic(tmp_path / "objects.bag", _StoreWithoutFieldDefinitions(factory.store))
     assert len(packed) == 1 + 5 * 8 and {topic for topic, _, _ in packed} == set(EVALUATION_TOPICS)
     assert packed == objects
+
+
+def test_a_type_the_packed_codec_cannot_encode_keeps_the_object_path(codecs, tmp_path, monkeypatch):
+    """A field kind without a packed encoding (NotImplementedError when its builder is made, before any bytes):
+    that topic is written through rosbags objects, the others stay packed; the bag is byte for byte the same."""
+    from dra_mppi_ros.recording import packed
+
+    factory, _ = codecs
+    objects = _record_every_topic(tmp_path / "objects.bag", _StoreWithoutFieldDefinitions(factory.store))
+    encoder = packed._field_encoder
+
+    refused = []
+
+    def no_path_poses(typename, field, desc):
+        if typename == "nav_msgs/msg/Path":
+            refused.append(field)
+            raise NotImplementedError("test: %s.%s" % (typename, field))
+        return encoder(typename, field, desc)
+    monkeypatch.setattr(packed, "_field_encoder", no_path_poses)
+    mixed = _record_every_topic(tmp_path / "mixed.bag")
+    assert mixed == objects
+    assert refused == ["header"]  # asked once: the topic then stays on the object path
