@@ -62,7 +62,7 @@ class RunRecorder:
             os.remove(self.active_path)  # a stale partial bag; rosbags refuses to overwrite
         self.msgs = MessageFactory(typestore)
         self.store = self.msgs.store
-        # the same codec, building ROS 1 bytes (AgentArray topics); a type store without field definitions
+        # the same codec, building ROS 1 bytes (every topic, _record); a type store without field definitions
         # (rosbags releases before the Typestore API) keeps the object path
         self._packed = PackedCodec(self.store) if hasattr(self.store, "fielddefs") else None
         self._object_topics: Set[str] = set()  # topics whose type the packed codec cannot encode
