@@ -175,23 +175,25 @@ def test_every_topic_packed_equals_the_object_path(codecs, tmp_path):
     assert packed == objects
 
 
-def test_a_type_the_packed_codec_cannot_encode_keeps_the_object_path(codecs, tmp_path, monkeypatch):
-    """A field kind without a packed encoding (NotImplementedError when its builder is made, before any bytes):
-    that topic is written through rosbags objects, the others stay packed; the bag is byte for byte the same."""
-    from dra_mppi_ros.recording import packed
+def test_every_other_field_kind_packs_as_rosbags_serialises_it():
+    """Arrays and sequences of the other primitives and of strings (no project message has them): the same bytes
+    as rosbags' serialize_ros1, and an array of the wrong length is an error."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    factory, _ = codecs
-    objects = _record_every_topic(tmp_path / "objects.bag", _StoreWithoutFieldDefinitions(factory.store))
-    encoder = packed._field_encoder
-
-    refused = []
-
-    def no_path_poses(typename, field, desc):
-        if typename == "nav_msgs/msg/Path":
-            refused.append(field)
-            raise NotImplementedError("test: %s.%s" % (typename, field))
-        return encoder(typename, field, desc)
-    monkeypatch.setattr(packed, "_field_encoder", no_path_poses)
-    mixed = _record_every_topic(tmp_path / "mixed.bag")
-    assert mixed == objects
-    assert refused == ["header"]  # asked once: the topic then stays on the object path
+    name = "test_msgs/msg/Mixed"
+    store = get_typestore(Stores.ROS1_NOETIC)
+    store.register(get_types_from_msg("uint8[] a\nint32[3] b\nstring[] c\nbool d\nfloat32[] e\nstring[2] f\n"
+                                      "bool[] g\nint64[] h\nuint16[2] i\nstring s", name))
+    build = packed_classes(store)(name)
+    rng = np.random.default_rng(4)
+    for n in (0, 1, 5):
+        values = dict(a=rng.integers(0, 256, n).astype(np.uint8), b=rng.integers(-2 ** 31, 2 ** 31, 3).astype(np.int32),
+                      c=["", "ü" * n, "x"][:n], d=bool(n % 2), e=rng.normal(size=n).astype(np.float32),
+                      f=["a", "βγ"], g=rng.random(n) < 0.5, h=rng.integers(-2 ** 62, 2 ** 62, n).astype(np.int64),
+                      i=rng.integers(0, 2 ** 16, 2).astype(np.uint16), s="end")
+        reference = bytes(store.serialize_ros1(store.types[name](**values), name))
+        assert build(**values) == reference
+    with pytest.raises(ValueError, match="Mixed.b"):
+        build(**dict(values, b=np.zeros(2, dtype=np.int32)))
+    with pytest.raises(ValueError, match="Mixed.f"):
+        build(**dict(values, f=["a"]))

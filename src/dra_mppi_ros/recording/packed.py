@@ -18,8 +18,8 @@ genpy messages on the live path, and rosbags would still serialise each object) 
 straight from an :class:`~dra_mppi_ros.types.AgentSnapshot` (that would restate the codec's value rules).
 Used only by :class:`~dra_mppi_ros.recording.writer.RunRecorder`, for every topic it writes;
 ``test/test_recording_agents_fast.py`` checks its bytes against rosbags' ``serialize_ros1`` of the rosbags
-codec's message for many snapshots. Types with field kinds the codec never produces (arrays of primitives
-other than ``float64``, arrays of strings) raise ``NotImplementedError`` when their builder is requested.
+codec's message for many snapshots, and for a type with every other field kind (arrays and sequences of
+the other primitives and of strings).
 """
 
 from __future__ import annotations
@@ -101,10 +101,31 @@ def _field_encoder(typename: str, field: str, desc: Any) -> Tuple[str, Any]:
             if kind == _SEQUENCE:
                 return "call", _message_sequence
             return "call", lambda items, n=int(length): _fixed_messages(typename, field, items, n)
+        name, count = "%s.%s" % (typename, field), (None if kind == _SEQUENCE else int(length))
         if sub_kind == _BASE and _base_name(sub) == "float64":
-            return "call", _float64_sequence if kind == _SEQUENCE else _fixed_float64(
-                "%s.%s" % (typename, field), int(length))
-    raise NotImplementedError("packed ROS 1 builder: field %s.%s (%r) is not supported" % (typename, field, desc))
+            return "call", _float64_sequence if count is None else _fixed_float64(name, count)
+        if sub_kind == _BASE and _base_name(sub) == "string":
+            return "call", lambda items: _counted(name, count, items, b"".join(_string(v) for v in items))
+        if sub_kind == _BASE and _base_name(sub) in PRIMITIVES:
+            dtype = np.dtype("<" + PRIMITIVES[_base_name(sub)])
+            return "call", lambda values: _primitive_array(name, count, values, dtype)
+    raise TypeError("packed ROS 1 builder: field %s.%s has an unknown definition %r" % (typename, field, desc))
+
+
+def _counted(name: str, count: Any, items: Any, payload: bytes) -> bytes:
+    """``payload`` of ``items`` with the uint32 length of a sequence (``count`` None), or checked to be an array's
+    ``count`` items."""
+    if count is None:
+        return _U32(len(items)) + payload
+    if len(items) != count:
+        raise ValueError("%s: expected %d values, got %d" % (name, count, len(items)))
+    return payload
+
+
+def _primitive_array(name: str, count: Any, values: Any, dtype: np.dtype) -> bytes:
+    """An array or sequence of a primitive other than float64 (values as given to a rosbags class)."""
+    array = np.asarray(values, dtype=dtype).reshape(-1)
+    return _counted(name, count, array, array.tobytes())
 
 
 def _fixed_messages(typename: str, field: str, items: List[bytes], length: int) -> bytes:

@@ -9,7 +9,7 @@ here with the rosbags type store's classes (:class:`MessageFactory`), on the liv
 from __future__ import annotations
 
 import os
-from typing import Any, Dict, Iterable, Mapping, Optional, Sequence, Set
+from typing import Any, Dict, Iterable, Mapping, Optional, Sequence
 
 import numpy as np
 from rosbags.rosbag1 import Writer
@@ -65,7 +65,6 @@ class RunRecorder:
         # the same codec, building ROS 1 bytes (every topic, _record); a type store without field definitions
         # (rosbags releases before the Typestore API) keeps the object path
         self._packed = PackedCodec(self.store) if hasattr(self.store, "fielddefs") else None
-        self._object_topics: Set[str] = set()  # topics whose type the packed codec cannot encode
         self._writer = Writer(self.active_path)
         self._writer.open()
         self._connections: Dict[str, Any] = {}  # topic -> (connection, rosbags type name)
@@ -90,17 +89,11 @@ class RunRecorder:
         """Write the codec's message ``build(*args)`` (a :class:`MessageCodec` method) on ``topic`` at ``t``:
         built straight as ROS 1 bytes by the packed codec (recording/packed.py; the same bytes as
         ``write(topic, t, self.msgs.<build>(*args))``, in about half the time), or as rosbags objects where
-        the type store has no field definitions or the packed codec has no encoding for one of the type's field
-        kinds (it raises NotImplementedError before any bytes; that topic then keeps the object path)."""
-        if self._packed is not None and topic not in self._object_topics:
-            try:
-                data = getattr(self._packed, build)(*args)
-            except NotImplementedError:
-                self._object_topics.add(topic)
-            else:
-                self.write_serialised(topic, t, data)
-                return
-        self.write(topic, t, getattr(self.msgs, build)(*args))
+        the type store has no field definitions."""
+        if self._packed is None:
+            self.write(topic, t, getattr(self.msgs, build)(*args))
+        else:
+            self.write_serialised(topic, t, getattr(self._packed, build)(*args))
 
     # Convenience wrappers, one per contract topic ------------------------------------------------
     def scenario(self, t: float, yaml_text: str) -> None:
