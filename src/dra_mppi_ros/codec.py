@@ -14,7 +14,7 @@ Core only: no rospy, no genpy, no rosbags imports (the backends bring those).
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Dict, Mapping, Sequence
+from typing import Any, Callable, Dict, Mapping, Sequence, Tuple
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from dra_mppi_ros.types import AgentSnapshot, MixturePrediction, StatusCode
 STATUS_CODES = {code.label: int(code) for code in StatusCode}
 
 _UNKNOWN_COVARIANCE = np.zeros(4)  # an agent's unknown 2x2 covariance, row-major (copied into each message)
+_ZERO_COVARIANCE_6D = np.zeros(36)  # odometry's pose and twist covariances (copied into each message)
 
 
 def to_nanoseconds(t: float) -> int:
@@ -34,7 +35,7 @@ def to_nanoseconds(t: float) -> int:
 def velocity_yaw(velocity: Sequence[float]) -> float:
     """Heading (rad) of a velocity [2]; 0 when it is (nearly) zero. An agent's pose carries it."""
     vx, vy = float(velocity[0]), float(velocity[1])
-    return math.atan2(vy, vx) if float(np.hypot(vx, vy)) > 1e-6 else 0.0
+    return math.atan2(vy, vx) if math.hypot(vx, vy) > 1e-6 else 0.0
 
 
 def planner_status_values(fields: Mapping[str, Any]) -> Dict[str, Any]:
@@ -91,24 +92,38 @@ class MessageCodec:
 
     def _type(self, name: str) -> Any:
         """The backend's class of ROS type ``name`` (looked up once per codec)."""
-        cls = self._classes.get(name)
-        if cls is None:
+        try:
+            return self._classes[name]
+        except KeyError:
             cls = self._classes[name] = self._class(name)
-        return cls
+            return cls
 
     def _floats(self, values: Any, size: int = -1) -> Any:
         return self._array(np.asarray(values, dtype=np.float64).reshape(size).copy())
 
     # -- primitives -------------------------------------------------------------------------------
-    def time(self, t: float) -> Any:
-        """A stamp from float seconds, through rounded nanoseconds; negative times raise ValueError."""
+    @staticmethod
+    def _stamp(t: float) -> Tuple[int, int]:
+        """Float seconds -> (whole seconds, nanoseconds), through rounded nanoseconds; negative times raise
+        ValueError."""
         ns = to_nanoseconds(t)
         if ns < 0:
             raise ValueError("cannot stamp a negative time %r" % (t,))
-        return self._time(ns // 1_000_000_000, ns % 1_000_000_000)
+        return divmod(ns, 1_000_000_000)
+
+    def time(self, t: float) -> Any:
+        """A stamp from float seconds, through rounded nanoseconds; negative times raise ValueError."""
+        return self._time(*self._stamp(t))
 
     def header(self, t: float, frame_id: str, seq: int = 0) -> Any:
         return self._type("std_msgs/Header")(seq=seq, stamp=self.time(t), frame_id=frame_id)
+
+    def _headers(self, t: float, frame_id: str, count: int) -> list:
+        """``header(t, frame_id, seq=i)`` for i < ``count`` (the stamp's nanoseconds computed once; each header
+        has its own time value)."""
+        header = self._type("std_msgs/Header")
+        sec, nanosec = self._stamp(t)
+        return [header(seq=i, stamp=self._time(sec, nanosec), frame_id=frame_id) for i in range(count)]
 
     def vector3(self, x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Any:
         return self._type("geometry_msgs/Vector3")(x=float(x), y=float(y), z=float(z))
@@ -118,7 +133,9 @@ class MessageCodec:
 
     def pose(self, x: float, y: float, yaw: float = 0.0) -> Any:
         point = self._type("geometry_msgs/Point")(x=float(x), y=float(y), z=0.0)
-        return self._type("geometry_msgs/Pose")(position=point, orientation=self.yaw_quaternion(yaw))
+        half = 0.5 * yaw  # the orientation as yaw_quaternion's, inline (every agent of every array has a pose)
+        orientation = self._type("geometry_msgs/Quaternion")(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
+        return self._type("geometry_msgs/Pose")(position=point, orientation=orientation)
 
     def twist(self, vx: float = 0.0, vy: float = 0.0, wz: float = 0.0) -> Any:
         return self._type("geometry_msgs/Twist")(linear=self.vector3(vx, vy), angular=self.vector3(0.0, 0.0, wz))
@@ -139,9 +156,9 @@ class MessageCodec:
             header=self.header(t, frame_id),
             child_frame_id=child_frame_id,
             pose=self._type("geometry_msgs/PoseWithCovariance")(pose=self.pose(x, y, yaw),
-                                                                covariance=self._floats(np.zeros(36))),
+                                                                covariance=self._floats(_ZERO_COVARIANCE_6D)),
             twist=self._type("geometry_msgs/TwistWithCovariance")(twist=self.twist(v, 0.0, w),
-                                                                  covariance=self._floats(np.zeros(36))),
+                                                                  covariance=self._floats(_ZERO_COVARIANCE_6D)),
         )
 
     def transform(self, t: float, state: Sequence[float], frame_id: str = "odom",
@@ -162,14 +179,15 @@ class MessageCodec:
     # -- pedestrians ------------------------------------------------------------------------------
     def agent(self, state: Any) -> Any:
         """An :class:`~dra_mppi_ros.types.AgentState` -> ``dra_mppi_ros/Agent`` (unknown covariances: zeros)."""
-        vel = state.velocity
+        vx, vy = state.velocity.tolist()  # AgentState holds float arrays [2]: Python floats in one call
+        x, y = state.position.tolist()
         pcov = state.position_covariance if state.position_covariance is not None else _UNKNOWN_COVARIANCE
         vcov = state.velocity_covariance if state.velocity_covariance is not None else _UNKNOWN_COVARIANCE
         return self._type("dra_mppi_ros/Agent")(
             id=int(state.id),
             type=state.type or "",
-            pose=self.pose(state.position[0], state.position[1], velocity_yaw(vel)),
-            twist=self.twist(vel[0], vel[1], 0.0),
+            pose=self.pose(x, y, velocity_yaw((vx, vy))),
+            twist=self.twist(vx, vy, 0.0),
             radius=float(state.radius),
             position_covariance=self._floats(pcov, 4),
             velocity_covariance=self._floats(vcov, 4),
@@ -213,8 +231,10 @@ class MessageCodec:
     def path(self, t: float, states: np.ndarray, frame_id: str = "odom") -> Any:
         """``states`` [N, >=3] (x, y, yaw columns) -> nav_msgs/Path (pose i has header seq i)."""
         pose_stamped = self._type("geometry_msgs/PoseStamped")
-        poses = [pose_stamped(header=self.header(t, frame_id, seq=i), pose=self.pose(*s[:3]))
-                 for i, s in enumerate(np.asarray(states, dtype=float))]
+        states = np.asarray(states, dtype=float)
+        rows = states[:, :3].tolist() if states.size else []
+        poses = [pose_stamped(header=header, pose=self.pose(*row))
+                 for header, row in zip(self._headers(t, frame_id, len(rows)), rows)]
         return self._type("nav_msgs/Path")(header=self.header(t, frame_id), poses=poses)
 
     def reference_path(self, t: float, points: np.ndarray, frame_id: str = "odom") -> Any:
