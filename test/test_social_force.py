@@ -140,3 +140,48 @@ def test_no_pedestrian_crosses_a_wall():
         crowd.step(np.array([0.1 * k, 0.0]), np.array([2.0, 0.0]))
         assert np.all(corridor.wall_distance(crowd.positions) >= crowd.radius - 1e-12)
     assert crowd.stats["arrivals"] > 0
+
+
+def _random_crowd(rng, n: int, walls: bool, params: SocialForceParameters) -> Crowd:
+    positions = np.column_stack([rng.uniform(0.0, 12.0, n), rng.uniform(-2.7, 2.7, n)])
+    if n > 2:
+        positions[1] = positions[0]  # two pedestrians at the same position exert nothing on each other
+        positions[2] = positions[0] + [20.0, 0.0]  # beyond the neighbour range of some
+    velocities = rng.normal(0.0, 1.0, size=(n, 2))
+    goals = positions + rng.normal(0.0, 5.0, size=(n, 2))
+    if n > 3:
+        goals[3] = positions[3]  # standing on its goal: no desired direction
+    speeds = rng.uniform(0.8, 1.8, n)
+    corridor = Corridor(-5.0, 40.0, -3.0, 3.0, walls)
+    return Crowd(positions, velocities, goals, speeds, dt=0.05, corridor=corridor, params=params, noise_std=0.0,
+                 rng=0)
+
+
+@pytest.mark.parametrize("factor,scale,walls", [(1.0, 1.0, True), (0.0, 1.0, True), (0.5, 5.0, False),
+                                                (1.0, 2.0, False)])
+def test_compiled_update_matches_the_numpy_model(factor, scale, walls):
+    """The compiled velocity update (simulation/social_force_kernel.py) is the numpy functions' model: the same
+    velocities to 1e-12 over random crowds, with and without the robot, with its force factor and distance scale,
+    with and without walls; a crowd without numba takes the numpy path."""
+    from dra_mppi_ros.simulation.social_force_kernel import compiled_update
+
+    if compiled_update() is None:
+        pytest.skip("numba is not available: the crowd runs the numpy path only")
+    params = SocialForceParameters.from_config(dict(robot_force_factor=factor, robot_distance_scale=scale,
+                                                    neighbor_range=8.0))
+    rng = np.random.default_rng(11)
+    moved = 0.0
+    for trial in range(60):
+        n = int(rng.integers(1, 22))
+        fast, slow = (_random_crowd(np.random.default_rng(trial), n, walls, params) for _ in range(2))
+        slow.compiled = False
+        robot = (rng.uniform(0.0, 12.0), rng.uniform(-2.0, 2.0)) if trial % 4 else None
+        robot_v = rng.normal(size=2) if trial % 3 else None
+        start = fast.velocities.copy()
+        for _ in range(5):
+            fast.step(robot, robot_v)
+            slow.step(robot, robot_v)
+            np.testing.assert_allclose(fast.velocities, slow.velocities, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(fast.positions, slow.positions, rtol=1e-12, atol=1e-12)
+        moved = max(moved, float(np.max(np.abs(fast.velocities - start), initial=0.0)))
+    assert moved > 0.1  # the forces changed the velocities: the comparison compared something

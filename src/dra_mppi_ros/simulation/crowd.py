@@ -43,6 +43,7 @@ from dra_mppi_ros.simulation.social_force import (
     social_forces,
     wall_forces,
 )
+from dra_mppi_ros.simulation.social_force_kernel import compiled_update
 from dra_mppi_ros.simulation.spawn import SpawnLayout
 from dra_mppi_ros.types import AgentSnapshot, AgentState
 
@@ -136,6 +137,9 @@ class Crowd:
         self.next_id = int(self.ids.max()) + 1 if n else 0
         #: Counters since construction: chain switches, chain trials, wall contacts, arrivals.
         self.stats = {"chain_trials": 0, "chain_switches": 0, "wall_contacts": 0, "arrivals": 0}
+        #: Unimodal steps through the compiled kernel (:mod:`.social_force_kernel`) when numba is there; False:
+        #: the numpy functions of :mod:`.social_force` (the reference, the same model to 1e-12).
+        self.compiled = True
         if model == "multimodal":
             self.velocities = self.chain_velocities()
 
@@ -231,6 +235,25 @@ class Crowd:
         if n == 0:
             return
         p = self.params
+        kernel = compiled_update() if self.compiled else None
+        if kernel is not None:
+            with_robot = robot_position is not None and p.robot_force_factor > 0.0
+            robot = np.zeros(4)
+            if with_robot:
+                robot[0:2] = np.asarray(robot_position, dtype=float).reshape(2)
+                if robot_velocity is not None:
+                    robot[2:4] = np.asarray(robot_velocity, dtype=float).reshape(2)
+            out = np.empty((n, 2))
+            arrays = (np.ascontiguousarray(a, dtype=float)
+                      for a in (self.positions, self.velocities, self.goals, self.preferred_speeds))
+            kernel(*arrays, robot, float(p.robot_distance_scale), float(p.robot_force_factor) if with_robot else 0.0,
+                   float(p.relaxation_time), float(p.desired_factor), float(p.social_factor),
+                   float(p.lambda_importance), float(p.gamma), float(p.n), float(p.n_prime), float(p.neighbor_range),
+                   bool(self.corridor.walls), float(self.corridor.y_min), float(self.corridor.y_max),
+                   float(self.radius), float(p.obstacle_factor), float(p.obstacle_sigma), float(p.max_speed_factor),
+                   float(self.dt), out)
+            self.velocities = out
+            return
         others_p, others_v = self.positions, self.velocities
         scale = np.ones(n)
         weight = None
