@@ -1,9 +1,11 @@
 """Read what the scorer needs from one run bag into numpy arrays, with rosbags alone (no ROS, no genpy).
 
-Message types come from the bag's own connection definitions (``rosbags.highlevel.AnyReader``), so a
-bag written by :class:`dra_mppi_ros.recording.RunRecorder` and one written by ``rosbag record`` read
-the same way, on a machine without ROS. All times are **header stamps** (the run's clock: simulated
-time in simulation), never bag receive times (``rosbag record`` stores wall-clock receive times).
+Message types come from the bag's own connection definitions (``rosbags.highlevel.AnyReader``; a ROS 1 bag
+with ``rosbags.rosbag1.Reader`` and a type store kept per process for the same definitions,
+:mod:`.ros1_reader`), so a bag written by :class:`dra_mppi_ros.recording.RunRecorder` and one written by
+``rosbag record`` read the same way, on a machine without ROS. All times are **header stamps** (the run's
+clock: simulated time in simulation), never bag receive times (``rosbag record`` stores wall-clock receive
+times).
 
 A run has one clock: per needed topic, header stamps must not go backwards in the order the messages were
 recorded (the chunk positions of a ROS 1 bag; a ROS 2 bag's time order) and must not all be zero. A bag that
@@ -26,11 +28,9 @@ import contextlib
 import gc
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
-from rosbags.highlevel import AnyReader
 
 from dra_mppi_ros.configuration import ConfigError, parse_yaml
 from dra_mppi_ros.evaluation.errors import (
@@ -51,6 +51,7 @@ from dra_mppi_ros.evaluation.predictions import (
     check_record,
     step_from_checked,
 )
+from dra_mppi_ros.evaluation.ros1_reader import open_bag
 from dra_mppi_ros.recording.records import MESSAGE_RECORDS, RAW_DECODERS, header_stamp
 from dra_mppi_ros.task import Scenario
 from dra_mppi_ros.types import MixturePrediction
@@ -279,7 +280,7 @@ def _read(path: str, choose: Callable[[Mapping[str, Any]], _Selection]) -> Tuple
         raise CorruptBagError(path, "not a ROS 1 bag (expected a .bag file or a ROS 2 bag directory)")
     recorded_order: Dict[str, Optional[np.ndarray]] = {}
     try:
-        with AnyReader([Path(path)]) as reader:
+        with open_bag(path) as reader:
             available = reader.topics
             selection = choose(available)
             topics = selection.topics
@@ -389,10 +390,11 @@ def _decoder(role: str, connection: Any, deserialize: Callable[[bytes, str], Any
 _TYPESTORES: Dict[Tuple[Tuple[str, str], ...], Any] = {}
 
 
-def _deserializer(reader: AnyReader, connections: List[Any]) -> Callable[[bytes, str], Any]:
+def _deserializer(reader: Any, connections: List[Any]) -> Callable[[bytes, str], Any]:
     """``reader.deserialize``, or the same from an earlier bag's type store when every connection's type and
     definition digest matches: rosbags generates (compiles) deserializers per type store, which costs more
-    than deserializing a 25 s run; the types still come from the bag's own definitions."""
+    than deserializing a 25 s run; the types still come from the bag's own definitions. ``reader``: an open
+    ``AnyReader`` or :class:`.ros1_reader.Ros1Bag`."""
     if reader.is2 or any(not c.digest for c in connections):
         return reader.deserialize
     key = tuple(sorted({(c.msgtype, c.digest) for c in connections}))
