@@ -36,14 +36,7 @@ import numpy as np
 
 from dra_mppi_ros.configuration import ConfigError
 from dra_mppi_ros.simulation.corridor import Corridor
-from dra_mppi_ros.simulation.social_force import (
-    SocialForceParameters,
-    cap_speed,
-    desired_forces,
-    social_forces,
-    wall_forces,
-)
-from dra_mppi_ros.simulation.social_force_kernel import compiled_update
+from dra_mppi_ros.simulation.social_force import SocialForceParameters, velocity_update
 from dra_mppi_ros.simulation.spawn import SpawnLayout
 from dra_mppi_ros.types import AgentSnapshot, AgentState
 
@@ -231,54 +224,12 @@ class Crowd:
         self._handle_arrivals()
 
     def _social_force_update(self, robot_position, robot_velocity) -> None:
-        n = self.count
-        if n == 0:
+        if self.count == 0:
             return
-        p = self.params
-        kernel = compiled_update() if self.compiled else None
-        if kernel is not None:
-            with_robot = robot_position is not None and p.robot_force_factor > 0.0
-            robot = np.zeros(4)
-            if with_robot:
-                robot[0:2] = np.asarray(robot_position, dtype=float).reshape(2)
-                if robot_velocity is not None:
-                    robot[2:4] = np.asarray(robot_velocity, dtype=float).reshape(2)
-            out = np.empty((n, 2))
-            arrays = (np.ascontiguousarray(a, dtype=float)
-                      for a in (self.positions, self.velocities, self.goals, self.preferred_speeds))
-            kernel(*arrays, robot, float(p.robot_distance_scale), float(p.robot_force_factor) if with_robot else 0.0,
-                   float(p.relaxation_time), float(p.desired_factor), float(p.social_factor),
-                   float(p.lambda_importance), float(p.gamma), float(p.n), float(p.n_prime), float(p.neighbor_range),
-                   bool(self.corridor.walls), float(self.corridor.y_min), float(self.corridor.y_max),
-                   float(self.radius), float(p.obstacle_factor), float(p.obstacle_sigma), float(p.max_speed_factor),
-                   float(self.dt), out)
-            self.velocities = out
-            return
-        others_p, others_v = self.positions, self.velocities
-        scale = np.ones(n)
-        weight = None
-        same = np.eye(n, dtype=bool)
-        if robot_position is not None and p.robot_force_factor > 0.0:
-            robot_v = np.zeros(2) if robot_velocity is None else np.asarray(robot_velocity, dtype=float).reshape(2)
-            others_p = np.vstack((others_p, np.asarray(robot_position, dtype=float).reshape(1, 2)))
-            others_v = np.vstack((others_v, robot_v.reshape(1, 2)))
-            scale = np.append(scale, p.robot_distance_scale)
-            if p.robot_force_factor != 1.0:
-                weight = np.append(np.ones(n), p.robot_force_factor)
-            same = np.hstack((same, np.zeros((n, 1), dtype=bool)))
-        accel = p.desired_factor * desired_forces(
-            self.positions, self.velocities, self.goals, self.preferred_speeds, p.relaxation_time
-        )
-        if p.social_factor > 0.0:
-            accel += p.social_factor * social_forces(
-                self.positions, self.velocities, others_p, others_v, p, other_distance_scale=scale, same_agent=same,
-                other_weight=weight,
-            )
-        if p.obstacle_factor > 0.0 and self.corridor.walls:
-            accel += p.obstacle_factor * wall_forces(
-                self.positions, self.corridor.y_min, self.corridor.y_max, self.radius, p
-            )
-        self.velocities = cap_speed(self.velocities + accel * self.dt, p.max_speed_factor * self.preferred_speeds)
+        walls = (self.corridor.y_min, self.corridor.y_max) if self.corridor.walls else None
+        self.velocities = velocity_update(self.positions, self.velocities, self.goals, self.preferred_speeds,
+                                          self.params, self.dt, robot_position, robot_velocity, walls, self.radius,
+                                          compiled=self.compiled)
 
     def _enforce_walls(self) -> None:
         if not self.corridor.walls:

@@ -26,11 +26,12 @@ Total acceleration ``a = k_d f_desired + k_s sum_j f_ij + k_o f_wall``; integrat
 from __future__ import annotations
 
 from dataclasses import fields
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
 from dra_mppi_ros.configuration import Field, Schema, schema_dataclass
+from dra_mppi_ros.simulation.social_force_kernel import compiled_update
 
 #: Social-force parameters. Sources: libpedsim (C. Gloor, ``ped_agent.cpp`` as shipped with
 #: pedsim_ros), Helbing & Molnár, Phys. Rev. E 51 (1995), Moussaïd et al., Proc. R. Soc. B 276 (2009).
@@ -195,3 +196,54 @@ def cap_speed(velocities: np.ndarray, max_speeds: np.ndarray) -> np.ndarray:
     speed = np.linalg.norm(velocities, axis=1)
     scale = np.where(speed > max_speeds, max_speeds / np.maximum(speed, 1e-12), 1.0)
     return velocities * scale[:, None]
+
+
+def velocity_update(positions: np.ndarray, velocities: np.ndarray, goals: np.ndarray, preferred_speeds: np.ndarray,
+                    params: SocialForceParameters, dt: float, robot_position: Optional[Sequence[float]] = None,
+                    robot_velocity: Optional[Sequence[float]] = None, walls: Optional[Tuple[float, float]] = None,
+                    radius: float = 0.3, compiled: bool = True) -> np.ndarray:
+    """The velocities [N, 2] after one step ``dt`` of the model (module docstring): ``v + a dt``, capped, for N >= 1
+    agents at ``positions``, ``velocities``, ``goals`` [N, 2] with ``preferred_speeds`` [N]; the robot
+    (``robot_position``, ``robot_velocity`` [2], velocity None: at rest) is one more other agent unless
+    ``params.robot_force_factor`` is 0; ``walls`` the corridor's ``(y_min, y_max)`` (None: open space), ``radius``
+    the agents'. The crowd simulator and the social-force predictor both step with it. ``compiled``: through the
+    numba kernel (:mod:`.social_force_kernel`) where available; the numpy functions above otherwise (the same
+    model)."""
+    p = params
+    n = positions.shape[0]
+    kernel = compiled_update() if compiled else None
+    if kernel is not None:
+        with_robot = robot_position is not None and p.robot_force_factor > 0.0
+        robot = np.zeros(4)
+        if with_robot:
+            robot[0:2] = np.asarray(robot_position, dtype=float).reshape(2)
+            if robot_velocity is not None:
+                robot[2:4] = np.asarray(robot_velocity, dtype=float).reshape(2)
+        out = np.empty((n, 2))
+        arrays = (np.ascontiguousarray(a, dtype=float) for a in (positions, velocities, goals, preferred_speeds))
+        y_min, y_max = walls if walls is not None else (0.0, 0.0)
+        kernel(*arrays, robot, float(p.robot_distance_scale), float(p.robot_force_factor) if with_robot else 0.0,
+               float(p.relaxation_time), float(p.desired_factor), float(p.social_factor), float(p.lambda_importance),
+               float(p.gamma), float(p.n), float(p.n_prime), float(p.neighbor_range), walls is not None,
+               float(y_min), float(y_max), float(radius), float(p.obstacle_factor), float(p.obstacle_sigma),
+               float(p.max_speed_factor), float(dt), out)
+        return out
+    others_p, others_v = positions, velocities
+    scale = np.ones(n)
+    weight = None
+    same = np.eye(n, dtype=bool)
+    if robot_position is not None and p.robot_force_factor > 0.0:
+        robot_v = np.zeros(2) if robot_velocity is None else np.asarray(robot_velocity, dtype=float).reshape(2)
+        others_p = np.vstack((others_p, np.asarray(robot_position, dtype=float).reshape(1, 2)))
+        others_v = np.vstack((others_v, robot_v.reshape(1, 2)))
+        scale = np.append(scale, p.robot_distance_scale)
+        if p.robot_force_factor != 1.0:
+            weight = np.append(np.ones(n), p.robot_force_factor)
+        same = np.hstack((same, np.zeros((n, 1), dtype=bool)))
+    accel = p.desired_factor * desired_forces(positions, velocities, goals, preferred_speeds, p.relaxation_time)
+    if p.social_factor > 0.0:
+        accel += p.social_factor * social_forces(positions, velocities, others_p, others_v, p,
+                                                 other_distance_scale=scale, same_agent=same, other_weight=weight)
+    if p.obstacle_factor > 0.0 and walls is not None:
+        accel += p.obstacle_factor * wall_forces(positions, walls[0], walls[1], radius, p)
+    return cap_speed(velocities + accel * dt, p.max_speed_factor * preferred_speeds)
