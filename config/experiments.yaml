@@ -5,19 +5,20 @@
 # Validated by EXPERIMENTS_SCHEMA (dra_mppi_ros.experiments.campaign); the targets' thresholds are in
 # dra_mppi_ros.evaluation.targets. Paths relative to the working directory, except scenarios, stress_scenarios and
 # planner_config, which are looked up in config/ when not found there.
-# Time on this 2-core machine (2 processes), measured from a clean clone on 2026-12-20: 1600 + 2000 + 14 runs in
-# 60 min and their scoring in 6 min (66 min in all). --quick (20 runs per cell, both parts): ~13 min; --no-stress
-# (the paper's part): ~35 min; --stress-only: ~30 min.
+# Time on this 2-core machine (2 processes), measured from a clean clone of d4a4ed4 on 2026-12-20: 1600 + 2000 + 14
+# runs in 54 min and their scoring in 5 min (59 min in all). Scaled from earlier measurements by the same factor (not
+# measured again): --quick (20 runs per cell, both parts) ~12 min, --no-stress (the paper's part) ~30 min,
+# --stress-only ~26 min.
 #
 # Generated from dra_mppi_ros.experiments.campaign.EXPERIMENTS_SCHEMA by scripts/write_configs; do not edit it here:
 # edit the schema (defaults, docs), then rerun scripts/write_configs (--check names the files that differ).
 
-runs: 100               # the paper's part: runs per scenario x planner (paper: 100); range >= 1
+runs: 100                # the paper's part: runs per scenario x planner (paper: 100); range >= 1
 # base seed of both parts, run i uses seed + i; null: each scenario's seed. 20000: seeds no tuning or validation run of
 # this project used (the first wave tuned on 0-99, the sweeps on 1000+ and 30000+, their checks used 5000+ and 40000+;
 # docs/results/sweep.md); range >= 0
 seed: 20000
-jobs: 2                 # parallel run processes (0: one per CPU); range >= 0
+jobs: 2                  # parallel run processes (0: one per CPU); range >= 0
 # the paper's part: registered planners (default: the paper's four, Tables I and II)
 planners: [dra_mppi, vanilla_mppi, sh_mpc, frenet]
 # the paper's part: scenario YAML files (relative to the working directory or config/); Table I: 4, 8, 12 pedestrians
@@ -27,7 +28,7 @@ scenarios:
   - scenarios/corridor_8_unimodal.yaml
   - scenarios/corridor_12_unimodal.yaml
   - scenarios/corridor_8_multimodal.yaml
-stress_runs: 100        # the stress part: runs per scenario x planner (the targets' 100); range >= 1
+stress_runs: 100         # the stress part: runs per scenario x planner (the targets' 100); range >= 1
 # the stress part: planners (the targets are DRA-MPPI's, their Fisher test is against Vanilla MPPI; sh_mpc and frenet
 # take ~2x longer per run)
 stress_planners: [dra_mppi, vanilla_mppi]
@@ -47,18 +48,17 @@ stress_scenarios:
 # one DRA-MPPI run per scenario without pedestrians (<scenario>_free), the reference of the duration targets (only when
 # a part runs dra_mppi)
 free_runs: true
-planner_config: null    # planner YAML; null: config/planner.yaml
-out: results/bags       # bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)
-results: RESULTS.md     # the report (tables, targets, figures, commit, machine, date)
-plots: docs/results     # box plots and CSV tables referenced from the report (committed)
-# one run's wall time in one of 2 processes by planner (s), for the first estimate (measured here, the full campaign of
-# 2026-12-20: the means over its runs; dra_mppi at K = 1000 from the K sweep, 1.9 -> 2.4 s); a planner not listed: the
-# largest
-seconds_per_run: {dra_mppi: 2.3, vanilla_mppi: 1.5, sh_mpc: 4.2, frenet: 2.6}
-# one bag's scoring time in one process (s), for the estimate (measured here: 3614 bags in 6 min, 2 processes);
+planner_config: null     # planner YAML; null: config/planner.yaml
+out: results/bags        # bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)
+results: RESULTS.md      # the report (tables, targets, figures, commit, machine, date)
+plots: docs/results      # box plots and CSV tables referenced from the report (committed)
+# one run's wall time in one of 2 processes by planner (s), for the first estimate (measured here: the means of the
+# outcomes' wall_time over the full campaign of d4a4ed4, K = 1000); a planner not listed: the largest
+seconds_per_run: {dra_mppi: 1.6, vanilla_mppi: 1.3, sh_mpc: 3.7, frenet: 2.2}
+# one bag's scoring time in one process (s), for the estimate (measured here: 3614 bags in 4 min 43 s, 2 processes);
 # range >= 0
-seconds_per_score: 0.2
+seconds_per_score: 0.16
 # one bag's size on disk (MB), for the free-space check before the runs (measured here: 3614 bags of the full campaign,
 # 15.3 GB, 4.2 MB each on average); range >= 0
 megabytes_per_bag: 4.5
-clear_margin: 10.0      # 'clearly higher' success rate in the report's checks: at least this many points; range >= 0
+clear_margin: 10.0       # 'clearly higher' success rate in the report's checks: at least this many points; range >= 0

@@ -129,13 +129,12 @@ EXPERIMENTS_SCHEMA = Schema(
                      "bag folder: OUT/<scenario>/<scenario>_<planner>_<i>.bag (not committed)"),
         "results": Field("str", "RESULTS.md", "the report (tables, targets, figures, commit, machine, date)"),
         "plots": Field("str", "docs/results", "box plots and CSV tables referenced from the report (committed)"),
-        "seconds_per_run": Field("dict", {"dra_mppi": 2.3, "vanilla_mppi": 1.5, "sh_mpc": 4.2, "frenet": 2.6},
+        "seconds_per_run": Field("dict", {"dra_mppi": 1.6, "vanilla_mppi": 1.3, "sh_mpc": 3.7, "frenet": 2.2},
                                  "one run's wall time in one of 2 processes by planner (s), for the first estimate "
-                                 "(measured here, the full campaign of 2026-12-20: the means over its runs; "
-                                 "dra_mppi at K = 1000 from the K sweep, 1.9 -> 2.4 s); a planner not listed: the "
-                                 "largest"),
-        "seconds_per_score": Field("float", 0.2, "one bag's scoring time in one process (s), for the estimate "
-                                   "(measured here: 3614 bags in 6 min, 2 processes)", minimum=0.0),
+                                 "(measured here: the means of the outcomes' wall_time over the full campaign of "
+                                 "d4a4ed4, K = 1000); a planner not listed: the largest"),
+        "seconds_per_score": Field("float", 0.16, "one bag's scoring time in one process (s), for the estimate "
+                                   "(measured here: 3614 bags in 4 min 43 s, 2 processes)", minimum=0.0),
         "megabytes_per_bag": Field("float", MEGABYTES_PER_BAG, "one bag's size on disk (MB), for the free-space "
                                    "check before the runs (measured here: 3614 bags of the full campaign, 15.3 GB, "
                                    "4.2 MB each on average)", minimum=0.0),
