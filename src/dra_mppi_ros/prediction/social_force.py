@@ -47,7 +47,7 @@ class SocialForcePredictor(Predictor):
         self.substeps = int(section["substeps"])
         self.goal_distance = float(section["goal_distance"])
         self.min_speed = float(section["min_speed"])
-        self.params = SocialForceParameters()  # pedsim's defaults; no robot is passed to the rollout
+        self.params = SocialForceParameters.from_config({"robot_force_factor": 0.0}, source="predictor")
 
     @property
     def num_modes(self) -> int:
