@@ -3,7 +3,7 @@
 # Generated from dra_mppi_ros.prediction.config.PREDICTOR_SCHEMA by scripts/write_configs; do not edit it here: edit the
 # schema (defaults, docs), then rerun scripts/write_configs (--check names the files that differ).
 
-name: constant_velocity            # predictor to use; one of: constant_velocity, markov_chain, social_force
+name: constant_velocity            # predictor to use; one of: constant_velocity, markov_chain
 horizon: 20                        # prediction steps T (paper: 20); range >= 1
 dt: 0.2                            # seconds per step (paper: 0.2, the planner's); range >= 1e-06
 # std s of the velocity noise w_t (m/s), Sigma_w = s^2 I; step i adds (i+1) dt^2 Sigma_w (paper: 0.3 in simulation, 0.1
@@ -49,13 +49,3 @@ markov_chain:                      # Markov-chain mixture predictor (paper: Pede
   # already: one diagonal mode with weight 1 along its own y sign. false: every agent starts horizontal (the paper's
   # text); a pedestrian that has turned is then forecast walking straight on (90% SR vs 100% at 8 pedestrians)
   infer_state_from_heading: true
-
-# Interaction-aware predictor (name: social_force; dra_mppi_ros.prediction.social_force): the agents' means rolled out
-# together with the social force model.
-social_force:
-  # social-force steps per forecast step of dt (the simulator's rate: dt / 0.05 = 4); range >= 1
-  substeps: 2
-  # m: each agent is forecast walking to a goal this far ahead along its current velocity; range >= 0
-  goal_distance: 50.0
-  # m/s: slower agents are forecast standing (their goal their position, preferred speed 0); range >= 0
-  min_speed: 0.2

@@ -63,7 +63,7 @@ def test_without_history_the_calibrated_model_is_the_paper_model():
     agents = snapshot(1.0, np.array([[0.0, 0.0], [3.0, 1.0]]), np.array([[1.2, 0.1], [-0.5, 0.0]]))
     tracked = AgentSnapshot(stamp=1.0, agents=[AgentState(0, np.zeros(2), np.ones(2), position_covariance=np.diag(
         [0.01, 0.02]), velocity_covariance=np.eye(2) * 0.1)])
-    for name in ("constant_velocity", "markov_chain", "social_force"):
+    for name in ("constant_velocity", "markov_chain"):
         paper = make_predictor({"name": name, "uncertainty": "paper"})
         alone = make_predictor({"name": name, "uncertainty": "calibrated", "calibration": {"add_noise_model": False}})
         calibrated = make_predictor({"name": name, "uncertainty": "calibrated"})
@@ -83,7 +83,7 @@ def test_without_history_the_calibrated_model_is_the_paper_model():
         make_predictor({"calibration": {"coverage": 1.5}})
 
 
-@pytest.mark.parametrize("name", ["constant_velocity", "markov_chain", "social_force"])
+@pytest.mark.parametrize("name", ["constant_velocity", "markov_chain"])
 def test_calibrated_forecasts_cover_what_the_paper_model_misses(name):
     """Velocity kicks of 0.25 m/s per step (the paper's model assumes 0.3 m/s white noise, i.e. 0.06 m one step
     ahead): the paper's 95 % ellipse is far too small beyond step 1, the calibrated one holds about 95 % of the

@@ -213,7 +213,7 @@ def test_empty_snapshot_and_nonfinite_agents():
 
 
 def test_registry_and_configuration():
-    assert set(PREDICTORS) == {"constant_velocity", "markov_chain", "social_force"}
+    assert set(PREDICTORS) == {"constant_velocity", "markov_chain"}
     assert isinstance(make_predictor(), ConstantVelocityPredictor)
     assert isinstance(make_predictor({"name": "markov_chain"}), MarkovChainPredictor)
     with pytest.raises(ConfigError, match="name"):
@@ -242,30 +242,3 @@ def test_tracker_output_feeds_the_predictor():
         assert prediction.num_agents == 2 and prediction.stamp == pytest.approx(1.0)
         assert np.all(np.linalg.eigvalsh(prediction.covariances) > 0)
         np.testing.assert_allclose(prediction.weights.sum(axis=1), 1.0)
-
-
-def test_social_force_predictor_is_constant_velocity_without_interactions():
-    """Agents far apart walking at their speed: the social-force rollout is the constant-velocity forecast; an agent
-    slower than social_force.min_speed is forecast standing; covariances are the CV predictor's."""
-    agents = [AgentState(0, [0.0, 0.0], [1.3, 0.0]), AgentState(1, [40.0, 30.0], [-0.6, 0.8]),
-              AgentState(2, [-40.0, 30.0], [0.05, 0.0])]
-    sf = make_predictor({"name": "social_force"}).predict(snapshot_of(*agents))
-    cv = make_predictor({"name": "constant_velocity"}).predict(snapshot_of(*agents))
-    np.testing.assert_allclose(sf.means[:2], cv.means[:2], atol=1e-9)
-    np.testing.assert_allclose(sf.means[2, 0], np.broadcast_to([-40.0, 30.0], (T, 2)), atol=1e-12)
-    np.testing.assert_allclose(sf.covariances, cv.covariances, atol=1e-12)
-    assert sf.num_modes == 1 and np.all(sf.weights == 1.0)
-
-
-def test_social_force_predictor_forecasts_avoidance():
-    """Two pedestrians walking head-on (0.1 m off one line): CV forecasts them through each other, the social-force
-    predictor forecasts them stepping aside to opposite sides and passing without overlap (2 x 0.3 m radius)."""
-    agents = [AgentState(0, [0.0, 0.0], [1.3, 0.0]), AgentState(1, [6.0, 0.1], [-1.3, 0.0])]
-    sf = make_predictor({"name": "social_force"}).predict(snapshot_of(*agents)).means[:, 0]
-    cv = make_predictor({"name": "constant_velocity"}).predict(snapshot_of(*agents)).means[:, 0]
-    assert np.min(np.linalg.norm(cv[0] - cv[1], axis=1)) < 0.6  # overlapping discs
-    assert np.min(np.linalg.norm(sf[0] - sf[1], axis=1)) > 0.6
-    assert sf[0, -1, 1] < -0.1 < 0.2 < sf[1, -1, 1]  # opposite sides, each away from the other
-    assert sf[0, -1, 0] > 4.0 and sf[1, -1, 0] < 2.0  # and they walk on
-    with pytest.raises(ConfigError, match="social_force.substeps"):
-        make_predictor({"name": "social_force", "social_force": {"substeps": 0}})

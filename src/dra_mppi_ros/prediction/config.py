@@ -5,7 +5,7 @@ from __future__ import annotations
 from dra_mppi_ros.configuration import Field, Schema
 
 #: Names of the registered predictors (:data:`dra_mppi_ros.prediction.PREDICTORS`).
-PREDICTOR_NAMES = ("constant_velocity", "markov_chain", "social_force")
+PREDICTOR_NAMES = ("constant_velocity", "markov_chain")
 
 MARKOV_CHAIN_SCHEMA = Schema(
     {
@@ -31,23 +31,6 @@ MARKOV_CHAIN_SCHEMA = Schema(
         ),
     },
     doc="Markov-chain mixture predictor (paper: Pedestrians with Mixture of Gaussians).",
-)
-
-SOCIAL_FORCE_SCHEMA = Schema(
-    {
-        "substeps": Field("int", 2, "social-force steps per forecast step of dt (the simulator's rate: dt / 0.05 = 4)",
-                          minimum=1),
-        "goal_distance": Field(
-            "float", 50.0, "m: each agent is forecast walking to a goal this far ahead along its current velocity",
-            minimum=0.0,
-        ),
-        "min_speed": Field(
-            "float", 0.2, "m/s: slower agents are forecast standing (their goal their position, preferred speed 0)",
-            minimum=0.0,
-        ),
-    },
-    doc="Interaction-aware predictor (name: social_force; dra_mppi_ros.prediction.social_force): the agents' means "
-        "rolled out together with the social force model.",
 )
 
 #: Ways the predictors set their covariances (``uncertainty``).
@@ -109,7 +92,6 @@ PREDICTOR_SCHEMA = Schema(
             "add the tracker's uncertainty: position cov + (i+1)^2 dt^2 velocity cov",
         ),
         "markov_chain": MARKOV_CHAIN_SCHEMA,
-        "social_force": SOCIAL_FORCE_SCHEMA,
     },
     doc="Pedestrian predictors producing MixturePrediction (dra_mppi_ros.prediction).",
 )

@@ -10,13 +10,11 @@ from dra_mppi_ros.prediction.base import Predictor
 from dra_mppi_ros.prediction.config import PREDICTOR_NAMES, PREDICTOR_SCHEMA
 from dra_mppi_ros.prediction.constant_velocity import ConstantVelocityPredictor
 from dra_mppi_ros.prediction.markov_chain import MarkovChainPredictor
-from dra_mppi_ros.prediction.social_force import SocialForcePredictor
 
 #: Predictor classes by their config ``name``.
 PREDICTORS: Dict[str, Type[Predictor]] = {
     ConstantVelocityPredictor.name: ConstantVelocityPredictor,
     MarkovChainPredictor.name: MarkovChainPredictor,
-    SocialForcePredictor.name: SocialForcePredictor,
 }
 assert tuple(PREDICTORS) == PREDICTOR_NAMES, "PREDICTOR_SCHEMA's name choices must list PREDICTORS"
 
