@@ -133,9 +133,7 @@ class MessageCodec:
 
     def pose(self, x: float, y: float, yaw: float = 0.0) -> Any:
         point = self._type("geometry_msgs/Point")(x=float(x), y=float(y), z=0.0)
-        half = 0.5 * yaw  # the orientation as yaw_quaternion's, inline (every agent of every array has a pose)
-        orientation = self._type("geometry_msgs/Quaternion")(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
-        return self._type("geometry_msgs/Pose")(position=point, orientation=orientation)
+        return self._type("geometry_msgs/Pose")(position=point, orientation=self.yaw_quaternion(yaw))
 
     def twist(self, vx: float = 0.0, vy: float = 0.0, wz: float = 0.0) -> Any:
         return self._type("geometry_msgs/Twist")(linear=self.vector3(vx, vy), angular=self.vector3(0.0, 0.0, wz))
