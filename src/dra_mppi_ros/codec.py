@@ -80,7 +80,8 @@ class MessageCodec:
     """Builds the contract's messages from plain values and core types with a backend's message classes.
 
     ``message_class(name)``: the class of ROS type ``name`` ("pkg/Type"), called with keyword fields;
-    ``time(sec, nanosec)``: a time value; ``array(values)``: a ``float64[]`` field value from a float64 array.
+    ``time(sec, nanosec)``: a time value; ``array(values)``: a ``float64[]`` field value from a float64 array,
+    which may be the caller's own (a backend whose value is a mutable array copies it).
     """
 
     def __init__(self, message_class: Callable[[str], Any], time: Callable[[int, int], Any],
@@ -99,7 +100,7 @@ class MessageCodec:
             return cls
 
     def _floats(self, values: Any, size: int = -1) -> Any:
-        return self._array(np.asarray(values, dtype=np.float64).reshape(size).copy())
+        return self._array(np.asarray(values, dtype=np.float64).reshape(size))
 
     # -- primitives -------------------------------------------------------------------------------
     @staticmethod

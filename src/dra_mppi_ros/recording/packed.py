@@ -194,7 +194,3 @@ class PackedCodec(MessageCodec):
         classes = packed_classes(typestore)
         time_class = classes("builtin_interfaces/Time")
         super().__init__(classes, lambda sec, nanosec: time_class(sec=sec, nanosec=nanosec), float64_bytes)
-
-    def _floats(self, values: Any, size: int = -1) -> bytes:
-        """The codec's float64 array value, as bytes in one step (an immutable value needs no copy)."""
-        return np.asarray(values, dtype=_LITTLE_F8).reshape(size).tobytes()

@@ -36,7 +36,7 @@ class MessageFactory(MessageCodec):
         time_class = self.T["builtin_interfaces/msg/Time"]
         super().__init__(lambda name: self.T[_rosbags_name(name)],
                          lambda sec, nanosec: time_class(sec=sec, nanosec=nanosec),
-                         lambda values: values)
+                         lambda values: values.copy())  # the message owns its array
 
 
 #: Suffix of a bag while it is written (as ``rosbag record`` names it); the final name comes with :meth:`close`.
