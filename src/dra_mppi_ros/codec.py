@@ -14,11 +14,11 @@ Core only: no rospy, no genpy, no rosbags imports (the backends bring those).
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Dict, Mapping, Sequence, Tuple
+from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from dra_mppi_ros.types import AgentSnapshot, MixturePrediction, StatusCode
+from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction, StatusCode
 
 #: PlannerStatus.status codes by the diagnostics' status labels (:class:`~dra_mppi_ros.types.StatusCode`).
 STATUS_CODES = {code.label: int(code) for code in StatusCode}
@@ -245,3 +245,58 @@ class MessageCodec:
         yaw = np.arctan2(deltas[:, 1], deltas[:, 0]) if len(deltas) else np.zeros(0)
         yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
         return self.path(t, np.column_stack([points, yaw]), frame_id)
+
+
+# ---------------------------------------------------------------------------------------------------- read side
+class MessageError(ValueError):
+    """An incoming message cannot be converted; the text names the message type and the field."""
+
+
+#: Agent ids are uint64 on the wire and int64 in the core: larger ids cannot be represented.
+_MAX_ID = np.iinfo(np.int64).max
+
+
+def agent_id(value: int, what: str) -> int:
+    """A message's agent id as a core id (int64); ids above 2^63 - 1 raise :class:`MessageError`."""
+    value = int(value)
+    if not 0 <= value <= _MAX_ID:
+        raise MessageError("%s: id %d does not fit the core's int64 ids" % (what, value))
+    return value
+
+
+def _finite(values: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(values)):
+        raise MessageError("%s: non-finite value" % what)
+    return values
+
+
+def _covariance(values: Sequence[float], what: str) -> Optional[np.ndarray]:
+    cov = np.asarray(values, dtype=float)
+    if cov.shape != (4,):
+        raise MessageError("%s: expected 4 values, got %d" % (what, cov.size))
+    _finite(cov, what)
+    return None if not np.any(cov) else cov.reshape(2, 2)
+
+
+def decode_agent(msg: Any) -> AgentState:
+    """``dra_mppi_ros/Agent`` (a genpy or a rosbags message: the fields are read by name) -> AgentState; all-zero
+    covariances (the message's "unknown") become None. Malformed values raise :class:`MessageError`."""
+    where = "dra_mppi_ros/Agent id %d" % msg.id
+    position = _finite(np.array([msg.pose.position.x, msg.pose.position.y], dtype=float), where + " pose")
+    velocity = _finite(np.array([msg.twist.linear.x, msg.twist.linear.y], dtype=float), where + " twist")
+    radius = float(msg.radius)
+    if not (math.isfinite(radius) and radius >= 0.0):
+        raise MessageError("%s: radius must be finite and >= 0, got %r" % (where, radius))
+    return AgentState(
+        id=agent_id(msg.id, "dra_mppi_ros/Agent"), position=position, velocity=velocity, radius=radius,
+        position_covariance=_covariance(msg.position_covariance, where + " position_covariance"),
+        velocity_covariance=_covariance(msg.velocity_covariance, where + " velocity_covariance"),
+        type=msg.type,
+    )
+
+
+def decode_agent_array(msg: Any, seconds: Callable[[Any], float]) -> AgentSnapshot:
+    """``dra_mppi_ros/AgentArray`` -> AgentSnapshot; ``seconds`` turns the backend's header stamp into float
+    seconds (genpy: ``secs``/``nsecs``, rosbags: ``sec``/``nanosec``)."""
+    return AgentSnapshot(stamp=seconds(msg.header.stamp), agents=[decode_agent(a) for a in msg.agents],
+                         frame_id=msg.header.frame_id)

@@ -15,16 +15,23 @@ from __future__ import annotations
 
 import importlib
 import math
-from typing import Any, Optional, Sequence, Tuple
+from typing import Any, Optional, Tuple
 
 import genpy
 import numpy as np
 from geometry_msgs.msg import PoseArray, Quaternion, Twist
 from nav_msgs.msg import Odometry, Path
 
-from dra_mppi_ros.codec import MessageCodec
-from dra_mppi_ros.msg import Agent, AgentArray, PredictionArray
-from dra_mppi_ros.types import AgentSnapshot, AgentState, MixturePrediction
+from dra_mppi_ros.codec import (  # noqa: F401 - the read side of the codec, re-exported for the nodes
+    MessageCodec,
+    MessageError,
+    _finite,
+    agent_id,
+    decode_agent_array,
+)
+from dra_mppi_ros.codec import decode_agent as agent_to_state  # noqa: F401
+from dra_mppi_ros.msg import AgentArray, PredictionArray
+from dra_mppi_ros.types import AgentSnapshot, MixturePrediction
 
 
 def _genpy_class(name: str) -> Any:
@@ -35,10 +42,6 @@ def _genpy_class(name: str) -> Any:
 
 #: The codec with genpy's classes; the module-level builders below are its methods.
 CODEC = MessageCodec(_genpy_class, genpy.Time, lambda values: values.tolist())
-
-class MessageError(ValueError):
-    """An incoming message cannot be converted; the text names the message type and the field."""
-
 
 # -- primitives ---------------------------------------------------------------------------------------
 to_time = CODEC.time  # float seconds -> genpy.Time (rounded nanoseconds; negative times raise ValueError)
@@ -78,24 +81,8 @@ def twist_to_command(msg: Twist) -> Tuple[float, float]:
     return v, w
 
 
-#: Agent ids are uint64 on the wire and int64 in the core: larger ids cannot be represented.
-_MAX_ID = np.iinfo(np.int64).max
 #: Prediction steps beyond this are refused before any array is allocated (20 steps is the paper's).
 MAX_PREDICTION_STEPS = 10000
-
-
-def agent_id(value: int, what: str) -> int:
-    """A message's agent id as a core id (int64); ids above 2^63 - 1 raise :class:`MessageError`."""
-    value = int(value)
-    if not 0 <= value <= _MAX_ID:
-        raise MessageError("%s: id %d does not fit the core's int64 ids" % (what, value))
-    return value
-
-
-def _finite(values: np.ndarray, what: str) -> np.ndarray:
-    if not np.all(np.isfinite(values)):
-        raise MessageError("%s: non-finite value" % what)
-    return values
 
 
 # -- robot ----------------------------------------------------------------------------------------------
@@ -107,33 +94,9 @@ def odometry_to_state(msg: Odometry) -> np.ndarray:
 
 
 # -- pedestrians --------------------------------------------------------------------------------------
-def _covariance(values: Sequence[float], what: str) -> Optional[np.ndarray]:
-    cov = np.asarray(values, dtype=float)
-    if cov.shape != (4,):
-        raise MessageError("%s: expected 4 values, got %d" % (what, cov.size))
-    _finite(cov, what)
-    return None if not np.any(cov) else cov.reshape(2, 2)
-
-
-def agent_to_state(msg: Agent) -> AgentState:
-    """Agent -> AgentState; all-zero covariances (the message's "unknown") become None."""
-    where = "dra_mppi_ros/Agent id %d" % msg.id
-    position = _finite(np.array([msg.pose.position.x, msg.pose.position.y]), where + " pose")
-    velocity = _finite(np.array([msg.twist.linear.x, msg.twist.linear.y]), where + " twist")
-    radius = float(msg.radius)
-    if not (math.isfinite(radius) and radius >= 0.0):
-        raise MessageError("%s: radius must be finite and >= 0, got %r" % (where, radius))
-    return AgentState(
-        id=agent_id(msg.id, "dra_mppi_ros/Agent"), position=position, velocity=velocity, radius=radius,
-        position_covariance=_covariance(msg.position_covariance, where + " position_covariance"),
-        velocity_covariance=_covariance(msg.velocity_covariance, where + " velocity_covariance"),
-        type=msg.type,
-    )
-
-
 def agent_array_to_snapshot(msg: AgentArray) -> AgentSnapshot:
-    return AgentSnapshot(stamp=to_seconds(msg.header.stamp), agents=[agent_to_state(a) for a in msg.agents],
-                         frame_id=msg.header.frame_id)
+    """AgentArray -> AgentSnapshot (:func:`dra_mppi_ros.codec.decode_agent_array`, genpy's stamps)."""
+    return decode_agent_array(msg, to_seconds)
 
 
 def pose_array_to_positions(msg: PoseArray) -> np.ndarray:
