@@ -30,6 +30,7 @@ catkin_install_python(
   scripts/benchmark_risk
   scripts/benchmark_simulation
   scripts/benchmark_scoring
+  scripts/calibrate_predictor
   scripts/check_setup
   scripts/compare_replays
   scripts/risk_accuracy

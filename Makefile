@@ -2,7 +2,7 @@
 #   make setup        system packages, .venv with pinned requirements, catkin workspace in build/ws
 #   make test         setup, ruff, catkin_lint, pytest (unit + ROS integration tests)
 #   make demo         setup, one simulated crowd run through roslaunch, bag recorded and scored
-#   make experiments  RESULTS.md: the paper's Tables I/II, the stress suite, open space, the targets (~66 min: see README)
+#   make experiments  RESULTS.md: the paper's Tables I/II, the stress suite, open space, the targets (~60 min: see README)
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
 

@@ -33,6 +33,13 @@ calibration:
   add_noise_model: true
   # m/s: slower agents' residuals are taken in the world frame, not the heading frame; range >= 0
   min_speed: 0.2
+  # a residual set from recorded runs of the deployment's crowd (scripts/calibrate_predictor; .npz, a path as given or
+  # under config/): its residuals join every estimate beside the online window, so that the region starts calibrated and
+  # keeps the rare large errors (pedestrians turning round) the window has not seen yet; null: online only
+  offline: null
+  # total weight of the offline set per step and context, in windows (1: as much as a full window of online residuals);
+  # range >= 0
+  offline_weight: 1.0
 
 include_tracker_covariance: false  # add the tracker's uncertainty: position cov + (i+1)^2 dt^2 velocity cov
 

@@ -84,7 +84,8 @@ class Predictor(abc.ABC):
         #: The online calibration of ``uncertainty: calibrated`` (None for the paper's model).
         self.calibrator: Optional[ResidualCalibrator] = None
         if self.uncertainty == "calibrated":
-            self.calibrator = ResidualCalibrator(self.horizon, self.dt, self.noise_std, self.config["calibration"])
+            self.calibrator = ResidualCalibrator(self.horizon, self.dt, self.noise_std, self.config["calibration"],
+                                                 predictor=self.name)
 
     @property
     @abc.abstractmethod

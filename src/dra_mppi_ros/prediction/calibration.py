@@ -52,6 +52,16 @@ Gaussian shape and only its covariance is learnt:
    pooled one (the pooled estimate is its prior). The robot is not in the predictor's input, so the context
    counts pedestrians only.
 
+5. **Offline residuals** (``offline``: split conformal with a calibration set, Lindemann et al. 2023, beside the
+   online window). A residual set recorded from earlier runs of the same crowd (:func:`write_residual_set`, made
+   by ``scripts/calibrate_predictor`` from bags, robot or simulated) joins every estimate of steps 2-3 with a
+   total weight of ``offline_weight`` windows per step and context: weighted second moments, a weighted
+   conformal quantile. Why: the online window learns an error only after it happened, and a step-k error
+   ``(k + 1) dt`` after its forecast; rare, synchronised events (every pedestrian of a circle crossing turning
+   round at its goal at about the same time) are then always missing from the window when they matter (the
+   circle crossings' 95 % regions held 76-87 % at steps 10 / 20 online only). The offline set holds them at the
+   rate they occur, and a new run starts calibrated instead of with the paper's model.
+
 The state is per predictor instance: the headless runner makes one predictor per run (each run learns from
 its own start), the ROS predictor node one per process (it keeps learning over its sliding window; a clock
 that jumps back clears the tracks and pending forecasts, not the learnt residuals). The predictor's
@@ -61,9 +71,12 @@ that jumps back clears the tracks and pending forecasts, not the learnt residual
 from __future__ import annotations
 
 import math
+import os
 from typing import Any, Dict, Mapping, Optional
 
 import numpy as np
+
+from dra_mppi_ros.configuration import ConfigError, config_path
 
 #: Seconds (of snapshot stamps) between re-estimates of the covariances while forecasting (they change slowly: a
 #: window holds seconds of residuals); :meth:`ResidualCalibrator.step_covariances` always re-estimates.
@@ -72,12 +85,74 @@ REFRESH_PERIOD = 0.5
 #: Contexts of a forecast: index 0 free (no neighbour within ``interaction_distance``), 1 close.
 FREE, CLOSE = 0, 1
 
+#: The ``format`` entry of a residual set file (:func:`write_residual_set`).
+RESIDUAL_SET_FORMAT = "dra_mppi_ros residual set 1"
+
+
+def write_residual_set(path: str, *, predictor: str, horizon: int, dt: float, interaction_distance: float,
+                       min_speed: float, contexts: np.ndarray, steps: np.ndarray, residuals: np.ndarray,
+                       source: str = "") -> None:
+    """Write residuals [Q, 2] (heading frame) of horizon ``steps`` [Q] (0-based) in ``contexts`` [Q] to ``path``
+    (.npz), with what they depend on: the predictor whose forecast means they are taken against, ``horizon``,
+    ``dt`` and the context / frame rules (``interaction_distance``, ``min_speed``); ``source``: free text."""
+    contexts, steps = np.asarray(contexts, dtype=np.int8).reshape(-1), np.asarray(steps, dtype=np.int16).reshape(-1)
+    residuals = np.asarray(residuals, dtype=np.float32).reshape(-1, 2)
+    if not contexts.shape[0] == steps.shape[0] == residuals.shape[0]:
+        raise ValueError("contexts, steps and residuals differ in length")
+    with open(path, "wb") as stream:
+        np.savez_compressed(stream, format=RESIDUAL_SET_FORMAT, predictor=str(predictor), horizon=int(horizon),
+                            dt=float(dt), interaction_distance=float(interaction_distance),
+                            min_speed=float(min_speed), contexts=contexts, steps=steps, residuals=residuals,
+                            source=str(source))
+
+
+def read_residual_set(path: str, *, predictor: Optional[str], horizon: int, dt: float,
+                      interaction_distance: float, min_speed: float, key: str = "calibration.offline") -> Dict:
+    """The residual set at ``path`` (as given, else ``config/<path>``) as ``{contexts, steps, residuals, source}``,
+    checked against the predictor that is to use it; anything else raises ConfigError naming ``key`` and the
+    file."""
+    found = path if os.path.isfile(path) else None
+    if found is None:
+        try:
+            found = config_path(path)
+        except FileNotFoundError as exc:
+            raise ConfigError("%s: %s" % (key, exc)) from None
+    try:
+        with np.load(found, allow_pickle=False) as data:
+            values = {name: data[name] for name in data.files}
+    except Exception as exc:  # not an npz, truncated, ...
+        raise ConfigError("%s: %s is not a residual set (%s: %s)" % (key, found, type(exc).__name__, exc)) from None
+    if str(values.get("format", "")) != RESIDUAL_SET_FORMAT:
+        raise ConfigError("%s: %s is not a residual set (format %r, expected %r)"
+                          % (key, found, str(values.get("format", "")), RESIDUAL_SET_FORMAT))
+    expected = dict(horizon=int(horizon), dt=float(dt), interaction_distance=float(interaction_distance),
+                    min_speed=float(min_speed))
+    if predictor is not None:
+        expected["predictor"] = str(predictor)
+    for name, want in expected.items():
+        have = values[name].item() if values[name].shape == () else values[name]
+        same = abs(float(have) - want) <= 1e-9 if isinstance(want, float) else str(have) == str(want)
+        if not same:
+            raise ConfigError("%s: %s was made with %s = %r; this predictor has %r (run scripts/calibrate_predictor "
+                              "again for this configuration)" % (key, found, name, have, want))
+    contexts, steps = values["contexts"].astype(np.int64), values["steps"].astype(np.int64)
+    residuals = values["residuals"].astype(float)
+    contexts_allowed = 2 if interaction_distance > 0 else 1
+    if (residuals.ndim != 2 or residuals.shape[1] != 2 or not contexts.shape[0] == steps.shape[0] == residuals.shape[0]
+            or np.any((contexts < 0) | (contexts >= contexts_allowed)) or np.any((steps < 0) | (steps >= horizon))
+            or not np.all(np.isfinite(residuals))):
+        raise ConfigError("%s: %s: malformed residuals (shapes, context or step out of range, or non-finite values)"
+                          % (key, found))
+    return dict(contexts=contexts, steps=steps, residuals=residuals, source=str(values.get("source", "")),
+                path=found)
+
 
 class ResidualCalibrator:
     """Online per-step forecast covariances (module docstring). ``config``: the ``calibration`` section of
     :data:`~dra_mppi_ros.prediction.PREDICTOR_SCHEMA`; ``horizon`` T, ``dt`` s, ``noise_std`` the prior's s."""
 
-    def __init__(self, horizon: int, dt: float, noise_std: float, config: Mapping[str, Any]) -> None:
+    def __init__(self, horizon: int, dt: float, noise_std: float, config: Mapping[str, Any],
+                 predictor: Optional[str] = None) -> None:
         self.horizon, self.dt = int(horizon), float(dt)
         self.window = int(config["window"])
         self.prior_weight = float(config["prior_weight"])
@@ -118,6 +193,36 @@ class ResidualCalibrator:
         self._scales = np.ones((self.contexts, self.horizon))
         self._context_of: Optional[np.ndarray] = None
         self._rotation_of: Optional[np.ndarray] = None
+        #: Every residual pushed, when set to a list (``scripts/calibrate_predictor``): (contexts, steps, residuals).
+        self.log: Optional[list] = None
+        # the offline residual set (module docstring, step 5): [C, T, N, 2], valid [C, T, N], weight of each [C, T]
+        self._offline = np.zeros((self.contexts, self.horizon, 0, 2))
+        self._offline_valid = np.zeros((self.contexts, self.horizon, 0), dtype=bool)
+        self._offline_weight = np.zeros((self.contexts, self.horizon))
+        self.offline_source = ""
+        if config.get("offline") and float(config.get("offline_weight", 1.0)) > 0.0:  # weight 0: online only
+            self._load_offline(read_residual_set(
+                str(config["offline"]), predictor=predictor, horizon=self.horizon, dt=self.dt,
+                interaction_distance=self.interaction_distance, min_speed=self.min_speed),
+                float(config.get("offline_weight", 1.0)))
+
+    def _load_offline(self, data: Mapping[str, Any], weight: float) -> None:
+        contexts, steps, residuals = data["contexts"], data["steps"], data["residuals"]
+        counts = np.zeros((self.contexts, self.horizon), dtype=np.int64)
+        np.add.at(counts, (contexts, steps), 1)
+        size = int(counts.max()) if counts.size else 0
+        self._offline = np.zeros((self.contexts, self.horizon, size, 2))
+        self._offline_valid = np.arange(size)[None, None, :] < counts[:, :, None]
+        order = np.lexsort((steps, contexts))
+        contexts, steps, residuals = contexts[order], steps[order], residuals[order]
+        group = contexts * self.horizon + steps
+        rank = np.arange(group.shape[0]) - np.searchsorted(group, group, side="left")
+        self._offline[contexts, steps, rank] = residuals
+        # each residual weighs weight * window / count: the set's total weight is weight windows per cell
+        self._offline_weight = np.where(counts > 0, weight * self.window / np.maximum(counts, 1), 0.0)
+        self.offline_source = str(data.get("path", ""))
+        self._dirty = True
+        self._refresh()
 
     # ---- state --------------------------------------------------------------------------------------------
 
@@ -291,6 +396,8 @@ class ResidualCalibrator:
         """Add ``residuals`` [Q, 2] to the ring buffers of their ``contexts`` [Q] and ``steps`` [Q]."""
         if residuals.shape[0] == 0:
             return
+        if self.log is not None:
+            self.log.append((contexts.copy(), steps.copy(), residuals.copy()))
         group = contexts * self.horizon + steps
         order = np.argsort(group, kind="stable")
         group, residuals = group[order], residuals[order]
@@ -309,44 +416,59 @@ class ResidualCalibrator:
         self._dirty = True
 
     def _estimate(self, residuals: np.ndarray, valid: np.ndarray, prior: np.ndarray,
-                  prior_scale: Optional[np.ndarray] = None):
+                  prior_scale: Optional[np.ndarray] = None, weights: Optional[np.ndarray] = None):
         """Covariances [T, 2, 2] and scales [T] from ``residuals`` [T, W, 2] where ``valid`` [T, W], shrunk
-        towards ``prior`` [T, 2, 2] and ``prior_scale`` [T] (default 1) (module docstring, steps 2 and 3)."""
+        towards ``prior`` [T, 2, 2] and ``prior_scale`` [T] (default 1) (module docstring, steps 2 and 3);
+        ``weights`` [T, W]: each residual's weight (None: 1 each; the offline set's, step 5)."""
         prior_scale = np.ones(self.horizon) if prior_scale is None else prior_scale
         count = np.count_nonzero(valid, axis=1)
+        w = valid.astype(float) if weights is None else np.where(valid, weights, 0.0)
         x = np.where(valid, residuals[..., 0], 0.0)
         y = np.where(valid, residuals[..., 1], 0.0)
-        n = count.astype(float)
+        n = count.astype(float) if weights is None else np.sum(w, axis=1)
         total = self.prior_weight + n
-        a = (self.prior_weight * prior[:, 0, 0] + np.sum(x * x, axis=1)) / total
-        b = (self.prior_weight * prior[:, 0, 1] + np.sum(x * y, axis=1)) / total
-        d = (self.prior_weight * prior[:, 1, 1] + np.sum(y * y, axis=1)) / total
+        a = (self.prior_weight * prior[:, 0, 0] + np.sum(w * x * x, axis=1)) / total
+        b = (self.prior_weight * prior[:, 0, 1] + np.sum(w * x * y, axis=1)) / total
+        d = (self.prior_weight * prior[:, 1, 1] + np.sum(w * y * y, axis=1)) / total
         second = np.stack([np.stack([a, b], -1), np.stack([b, d], -1)], -2)
         a, d = a + 1e-12, d + 1e-12
         det = np.maximum(a * d - b * b, 1e-24)
         d2 = (d[:, None] * x * x - 2.0 * b[:, None] * x * y + a[:, None] * y * y) / det[:, None]
-        d2 = np.sort(np.where(valid, d2, np.inf), axis=1)
-        rank = np.clip(np.ceil((n + 1) * self.coverage).astype(np.int64), 1, np.maximum(count, 1))
-        empirical = np.take_along_axis(d2, (rank - 1)[:, None], axis=1)[:, 0] / self._chi2
+        d2 = np.where(valid, d2, np.inf)
+        if weights is None:  # rank ceil((n + 1) a) of the sorted distances
+            d2 = np.sort(d2, axis=1)
+            rank = np.clip(np.ceil((n + 1) * self.coverage).astype(np.int64), 1, np.maximum(count, 1))
+            empirical = np.take_along_axis(d2, (rank - 1)[:, None], axis=1)[:, 0] / self._chi2
+        else:  # the weighted quantile: the first distance whose cumulative weight reaches a (n + 1)
+            order = np.argsort(d2, axis=1)
+            d2, cumulative = np.take_along_axis(d2, order, axis=1), np.cumsum(np.take_along_axis(w, order, axis=1), 1)
+            index = np.argmax(cumulative >= (self.coverage * (n + 1.0) - 1e-9)[:, None], axis=1)
+            reached = cumulative[np.arange(self.horizon), index] >= self.coverage * (n + 1.0) - 1e-9
+            index = np.clip(np.where(reached, index, count - 1), 0, None)
+            empirical = d2[np.arange(self.horizon), index] / self._chi2
         enough = count >= self.min_samples
         scale = np.where(enough, (self.prior_weight * prior_scale + n * np.where(enough, empirical, 1.0))
                          / (self.prior_weight + n), prior_scale)
         return second, scale
 
-    def _growth_prior(self, residuals: np.ndarray, valid: np.ndarray) -> Optional[np.ndarray]:
+    def _growth_prior(self, residuals: np.ndarray, valid: np.ndarray,
+                      weights: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
         """The prior fitted to the steps that have data (module docstring, step 2): per heading-frame axis the
         variance ``alpha t + beta t^2`` (``t = (k + 1) dt``; random-walk and velocity-error terms, both >= 0),
         weighted least squares on ``variance / t`` over the steps with ``min_samples`` residuals or more; None
-        with fewer than two such steps."""
-        count = np.count_nonzero(valid, axis=1).astype(float)
-        enough = count >= self.min_samples
+        with fewer than two such steps. ``weights``: as in :meth:`_estimate`."""
+        entries = np.count_nonzero(valid, axis=1)
+        enough = entries >= self.min_samples
         if np.count_nonzero(enough) < 2:
             return None
+        rw = valid.astype(float) if weights is None else np.where(valid, weights, 0.0)
+        count = entries.astype(float) if weights is None else np.sum(rw, axis=1)
         t = (np.arange(self.horizon) + 1.0) * self.dt
         prior = np.zeros((self.horizon, 2, 2))
         for axis in range(2):
             r = np.where(valid, residuals[..., axis], 0.0)
-            variance = np.sum(r * r, axis=1) / np.maximum(count, 1.0)
+            variance = np.sum(rw * r * r, axis=1) / np.maximum(count, 1.0) if weights is not None else \
+                np.sum(r * r, axis=1) / np.maximum(count, 1.0)
             y, x, w = variance[enough] / t[enough], t[enough], count[enough]
             sw, sx, sy = np.sum(w), np.sum(w * x), np.sum(w * y)
             sxx, sxy = np.sum(w * x * x), np.sum(w * x * y)
@@ -366,21 +488,33 @@ class ResidualCalibrator:
         self._refreshed = self._latest
         # a context's valid residuals are the first count of its ring (it wraps only when full)
         valid = np.arange(self.window)[None, None, :] < self._count[:, :, None]  # [C, T, W]
-        pooled = np.concatenate(list(self._residuals), axis=1)  # [T, C * W, 2]
+        residuals, weights = self._residuals, None
+        if self._offline.shape[2]:  # the offline set beside the window (module docstring, step 5)
+            residuals = np.concatenate([residuals, self._offline], axis=2)
+            valid = np.concatenate([valid, self._offline_valid], axis=2)
+            weights = np.concatenate([np.ones(valid.shape[:2] + (self.window,)),
+                                      np.broadcast_to(self._offline_weight[:, :, None], self._offline_valid.shape)],
+                                     axis=2)
+        pooled = np.concatenate(list(residuals), axis=1)  # [T, C * W, 2]
         pooled_valid = np.concatenate(list(valid), axis=1)
-        prior = self._growth_prior(pooled, pooled_valid)
+        pooled_weights = None if weights is None else np.concatenate(list(weights), axis=1)
+        prior = self._growth_prior(pooled, pooled_valid, pooled_weights)
         prior = self.prior if prior is None else prior
-        second, scale = self._estimate(pooled, pooled_valid, prior)
+        second, scale = self._estimate(pooled, pooled_valid, prior, weights=pooled_weights)
         count = np.count_nonzero(pooled_valid, axis=1)
         enough = count >= self.min_samples
         if np.any(enough):  # steps without data take the scale of those with data
-            typical = float(np.sum(count[enough] * scale[enough]) / np.sum(count[enough]))
-            second, scale = self._estimate(pooled, pooled_valid, prior, np.full(self.horizon, typical))
+            n = count.astype(float) if pooled_weights is None else np.sum(np.where(pooled_valid, pooled_weights, 0.0),
+                                                                          axis=1)
+            typical = float(np.sum(n[enough] * scale[enough]) / np.sum(n[enough]))
+            second, scale = self._estimate(pooled, pooled_valid, prior, np.full(self.horizon, typical),
+                                           weights=pooled_weights)
         if self.contexts == 1:
             self._covariances[0], self._scales[0] = scale[:, None, None] * second, scale
         else:
             pooled_cov = scale[:, None, None] * second
             for c in range(self.contexts):
-                second, scale = self._estimate(self._residuals[c], valid[c], pooled_cov)
+                second, scale = self._estimate(residuals[c], valid[c], pooled_cov,
+                                               weights=None if weights is None else weights[c])
                 self._covariances[c], self._scales[c] = scale[:, None, None] * second, scale
         self._dirty = False

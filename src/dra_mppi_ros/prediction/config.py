@@ -65,6 +65,16 @@ CALIBRATION_SCHEMA = Schema(
             "float", 0.2, "m/s: slower agents' residuals are taken in the world frame, not the heading frame",
             minimum=0.0,
         ),
+        "offline": Field(
+            "str", None, "a residual set from recorded runs of the deployment's crowd (scripts/calibrate_predictor; "
+            ".npz, a path as given or under config/): its residuals join every estimate beside the online window, "
+            "so that the region starts calibrated and keeps the rare large errors (pedestrians turning round) the "
+            "window has not seen yet; null: online only", nullable=True,
+        ),
+        "offline_weight": Field(
+            "float", 1.0, "total weight of the offline set per step and context, in windows (1: as much as a full "
+            "window of online residuals)", minimum=0.0,
+        ),
     },
     doc="Calibrated uncertainty (uncertainty: calibrated): online per-step residual covariances "
         "(dra_mppi_ros.prediction.calibration).",
