@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -266,3 +267,23 @@ def test_config_file_loads_and_unknown_keys_are_rejected():
         MultiTargetTracker({"gate_probabilty": 0.99})
     with pytest.raises(ConfigError, match="confirmation_hits"):
         MultiTargetTracker({"confirmation_hits": 0})
+
+
+def test_a_pedestrian_turning_round_keeps_its_track():
+    """A pedestrian who turns round (1 m/s -> -1 m/s within 1 s, the simulator's relaxation time of 0.5 s at a
+    goal) and one who turns onto the diagonal keep their tracks: with the old gate (0.999, chi^2 13.8) the
+    constant-velocity filter's lag left the gate and the pedestrian was tracked anew, and a new track's forecast
+    starts from velocity 0 (docs/results/sweep.md, round 6: 38 tracks for 15 pedestrians in the circle
+    crossing)."""
+    rng = np.random.default_rng(11)
+    for turned in (np.array([-1.0, 0.0]), np.array([1.0, 1.0]) / math.sqrt(2.0)):
+        tracker = MultiTargetTracker()
+        position, velocity = np.array([0.0, 0.0]), np.array([1.0, 0.0])
+        for k in range(200):
+            target = velocity if k < 60 else turned
+            velocity = velocity + (target - velocity) * DT / 0.5  # relaxation towards the new direction
+            position = position + velocity * DT
+            snapshot = tracker.update_unlabelled(k * DT, [position + rng.normal(0.0, NOISE, 2)])
+        assert tracker.diagnostics["births"] == 1
+        (agent,) = snapshot.agents
+        np.testing.assert_allclose(agent.velocity, turned, atol=0.3)

@@ -22,9 +22,11 @@ TRACKER_SCHEMA = Schema(
             minimum=1e-6,
         ),
         "gate_probability": Field(
-            "float", 0.999,
+            "float", 0.999999,
             "unlabelled input: a detection may join a track when its squared Mahalanobis distance is "
-            "below the chi^2 (2 dof) quantile of this probability (0.999 -> 13.8)",
+            "below the chi^2 (2 dof) quantile of this probability (0.999999 -> 27.6; 0.999, 13.8, lost a "
+            "pedestrian turning round or onto a diagonal, whose new track then starts at velocity 0: 38 tracks "
+            "for 15 pedestrians in the circle crossing against 22, docs/results/sweep.md round 6)",
             minimum=0.5, maximum=1.0 - 1e-12,
         ),
         "confirmation_hits": Field(
