@@ -8,6 +8,10 @@ and a ``float64[]`` array value; everything else (which fields, their order, uni
 velocity, neutral values for missing status fields, rounding of stamps) is decided here, so a message
 built on the ROS path serialises to the same bytes as the one the headless runner records.
 
+The read side of the pedestrians' messages (:func:`decode_agent`, :func:`decode_agent_array`) is here too, read by
+field name, so the nodes (genpy messages, :mod:`dra_mppi_ros.ros.conversions`) and the bag tools (rosbags
+messages, ``scripts/calibrate_predictor``) decode an agent by one rule.
+
 Core only: no rospy, no genpy, no rosbags imports (the backends bring those).
 """
 
