@@ -7,9 +7,8 @@
 # planner_config, which are looked up in config/ when not found there.
 # Time on this 2-core machine (2 processes), measured from a clean clone of 1ff8ada on 2026-12-20: 1600 + 2000 + 14
 # runs in 54 min and their scoring in 5 min (3587 s, 59.8 min in all). Scaled from earlier measurements by the same
-# factor (not
-# measured again): --quick (20 runs per cell, both parts) ~12 min, --no-stress (the paper's part) ~30 min,
-# --stress-only ~26 min.
+# factor (not measured again): --quick (20 runs per cell, both parts) ~12 min, --no-stress (the paper's part)
+# ~30 min, --stress-only ~26 min.
 #
 # Generated from dra_mppi_ros.experiments.campaign.EXPERIMENTS_SCHEMA by scripts/write_configs; do not edit it here:
 # edit the schema (defaults, docs), then rerun scripts/write_configs (--check names the files that differ).
