@@ -148,3 +148,22 @@ def test_replaying_a_bag_takes_exactly_the_residuals_the_live_run_took(tmp_path,
     # a bag without the tracked agents: a clear error, exit 1, nothing written
     assert calibrate.main([str(tmp_path / "missing.bag"), "--out", str(tmp_path / "x.npz"), "--no-progress"]) == 1
     assert not os.path.exists(tmp_path / "x.npz")
+
+
+def test_calibration_runs_switch_the_scenarios_offline_set_off(tmp_path):
+    """--scenario records the calibration runs first; a scenario naming an offline set (here one that does not
+    exist) is run without it, so that a set never depends on an earlier one; the runs' outcomes are logged."""
+    import yaml
+
+    data = copy.deepcopy(Scenario.from_yaml(config_path(os.path.join("scenarios", "corridor_4_unimodal.yaml"))).data)
+    data["timeout"] = 4.0
+    data["perception"]["predictor_overrides"] = {"calibration": {"offline": str(tmp_path / "absent.npz")}}
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(yaml.safe_dump(data))
+    out, bags = str(tmp_path / "set.npz"), str(tmp_path / "bags")
+    assert calibrate.main(["--scenario", str(scenario), "--runs", "1", "--run-seed", "5", "--bags", bags,
+                           "--jobs", "1", "--out", out, "--no-progress"]) == 0
+    assert os.path.isfile(os.path.join(bags, "corridor_4_unimodal_dra_mppi_000.bag"))
+    assert os.path.isfile(os.path.join(bags, "corridor_4_unimodal_dra_mppi_outcomes.jsonl"))
+    assert read_residual_set(out, predictor="constant_velocity", horizon=20, dt=0.2, interaction_distance=1.5,
+                             min_speed=0.2)["residuals"].shape[0] > 0

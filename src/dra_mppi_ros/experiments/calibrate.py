@@ -139,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
 def run_calibration_runs(scenario_path: str, runs: int, seed: int, out: str, jobs: int, progress: bool) -> int:
     """Record ``runs`` DRA-MPPI runs of the scenario (seeds ``seed + i``; its predictor's offline set off) into
     ``out``, keeping bags that are there; returns the number of failed runs."""
-    from dra_mppi_ros.experiments.runner import bag_name, run_tasks, task_configs
+    from dra_mppi_ros.experiments.runner import OutcomeLog, bag_name, outcome_log_name, run_tasks, task_configs
     from dra_mppi_ros.simulation.checks import load_scenario
 
     scenario = load_scenario(scenario_path)
@@ -150,7 +150,10 @@ def run_calibration_runs(scenario_path: str, runs: int, seed: int, out: str, job
                   bag_path=os.path.join(out, bag_name(scenario.name, "dra_mppi", i)), **configs)
              for i in range(runs)]
     todo = [t for t in tasks if not os.path.isfile(t["bag_path"])]
-    outcomes = run_tasks(todo, jobs, progress=progress, desc="%s calibration" % scenario.name) if todo else []
+    outcome_path = os.path.join(out, outcome_log_name(scenario.name, "dra_mppi"))
+    log = OutcomeLog(lambda outcome: outcome_path, os.path.join(out, "failures.log"), outcome_path)
+    outcomes = run_tasks(todo, jobs, progress=progress, desc="%s calibration" % scenario.name, log=log) \
+        if todo else []
     return sum(o["outcome"] == "failed" for o in outcomes)
 
 
