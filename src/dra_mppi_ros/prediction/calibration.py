@@ -199,7 +199,6 @@ class ResidualCalibrator:
         self._offline = np.zeros((self.contexts, self.horizon, 0, 2))
         self._offline_valid = np.zeros((self.contexts, self.horizon, 0), dtype=bool)
         self._offline_weight = np.zeros((self.contexts, self.horizon))
-        self.offline_source = ""
         if config.get("offline") and float(config.get("offline_weight", 1.0)) > 0.0:  # weight 0: online only
             self._load_offline(read_residual_set(
                 str(config["offline"]), predictor=predictor, horizon=self.horizon, dt=self.dt,
@@ -220,7 +219,6 @@ class ResidualCalibrator:
         self._offline[contexts, steps, rank] = residuals
         # each residual weighs weight * window / count: the set's total weight is weight windows per cell
         self._offline_weight = np.where(counts > 0, weight * self.window / np.maximum(counts, 1), 0.0)
-        self.offline_source = str(data.get("path", ""))
         self._dirty = True
         self._refresh()
 
@@ -425,7 +423,7 @@ class ResidualCalibrator:
         w = valid.astype(float) if weights is None else np.where(valid, weights, 0.0)
         x = np.where(valid, residuals[..., 0], 0.0)
         y = np.where(valid, residuals[..., 1], 0.0)
-        n = count.astype(float) if weights is None else np.sum(w, axis=1)
+        n = np.sum(w, axis=1)  # the count without weights (sums of ones are exact)
         total = self.prior_weight + n
         a = (self.prior_weight * prior[:, 0, 0] + np.sum(w * x * x, axis=1)) / total
         b = (self.prior_weight * prior[:, 0, 1] + np.sum(w * x * y, axis=1)) / total
@@ -462,13 +460,12 @@ class ResidualCalibrator:
         if np.count_nonzero(enough) < 2:
             return None
         rw = valid.astype(float) if weights is None else np.where(valid, weights, 0.0)
-        count = entries.astype(float) if weights is None else np.sum(rw, axis=1)
+        count = np.sum(rw, axis=1)
         t = (np.arange(self.horizon) + 1.0) * self.dt
         prior = np.zeros((self.horizon, 2, 2))
         for axis in range(2):
             r = np.where(valid, residuals[..., axis], 0.0)
-            variance = np.sum(rw * r * r, axis=1) / np.maximum(count, 1.0) if weights is not None else \
-                np.sum(r * r, axis=1) / np.maximum(count, 1.0)
+            variance = np.sum(rw * r * r, axis=1) / np.maximum(count, 1.0)
             y, x, w = variance[enough] / t[enough], t[enough], count[enough]
             sw, sx, sy = np.sum(w), np.sum(w * x), np.sum(w * y)
             sxx, sxy = np.sum(w * x * x), np.sum(w * x * y)
@@ -504,8 +501,7 @@ class ResidualCalibrator:
         count = np.count_nonzero(pooled_valid, axis=1)
         enough = count >= self.min_samples
         if np.any(enough):  # steps without data take the scale of those with data
-            n = count.astype(float) if pooled_weights is None else np.sum(np.where(pooled_valid, pooled_weights, 0.0),
-                                                                          axis=1)
+            n = count if pooled_weights is None else np.sum(np.where(pooled_valid, pooled_weights, 0.0), axis=1)
             typical = float(np.sum(n[enough] * scale[enough]) / np.sum(n[enough]))
             second, scale = self._estimate(pooled, pooled_valid, prior, np.full(self.horizon, typical),
                                            weights=pooled_weights)
