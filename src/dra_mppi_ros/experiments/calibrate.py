@@ -99,17 +99,15 @@ def replay(config: Dict[str, Any], tracked: List[Any], stamps: List[float], path
     by_stamp = {}
     for msg in tracked:
         by_stamp.setdefault(round(_seconds(msg.header.stamp), 9), msg)
-    last = -np.inf
-    for stamp in sorted(set(round(s, 9) for s in stamps)):
+    for stamp in sorted(set(round(s, 9) for s in stamps)):  # each forecast's stamp once, in time order
         msg = by_stamp.get(stamp)
-        if msg is None or stamp <= last:
+        if msg is None:
             continue
         try:
             snapshot = decode_agent_array(msg, _seconds)
         except MessageError as exc:
             raise CalibrationError("%s: %s at %.3f s: %s" % (path, TRACKED, stamp, exc)) from None
         predictor.predict(snapshot)
-        last = stamp
     return predictor.calibrator.log
 
 
