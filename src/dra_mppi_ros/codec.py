@@ -299,8 +299,7 @@ def decode_agent(msg: Any) -> AgentState:
     )
 
 
-def decode_agent_array(msg: Any, seconds: Callable[[Any], float]) -> AgentSnapshot:
-    """``dra_mppi_ros/AgentArray`` -> AgentSnapshot; ``seconds`` turns the backend's header stamp into float
-    seconds (genpy: ``secs``/``nsecs``, rosbags: ``sec``/``nanosec``)."""
-    return AgentSnapshot(stamp=seconds(msg.header.stamp), agents=[decode_agent(a) for a in msg.agents],
-                         frame_id=msg.header.frame_id)
+def decode_agent_array(msg: Any, stamp: float) -> AgentSnapshot:
+    """``dra_mppi_ros/AgentArray`` -> AgentSnapshot at ``stamp``, the header's stamp in float seconds (the backend
+    converts it: genpy's ``secs``/``nsecs``, rosbags' ``sec``/``nanosec``)."""
+    return AgentSnapshot(stamp=stamp, agents=[decode_agent(a) for a in msg.agents], frame_id=msg.header.frame_id)

@@ -48,17 +48,13 @@ from dra_mppi_ros.evaluation.scoring import find_bags
 from dra_mppi_ros.output_paths import OutputPathError, check_output_file
 from dra_mppi_ros.prediction import PREDICTOR_SCHEMA, make_predictor
 from dra_mppi_ros.prediction.calibration import write_residual_set
+from dra_mppi_ros.recording.records import header_stamp
 
 TRACKED, PREDICTIONS, SCENARIO = "/pedestrians/tracked", "/pedestrians/predictions", "/scenario"
 
 
 class CalibrationError(RuntimeError):
     """A bag cannot be used; the text names it."""
-
-
-def _seconds(stamp: Any) -> float:
-    """A rosbags header stamp (``sec``, ``nanosec``) as float seconds."""
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
 def read_bag(path: str) -> Tuple[Optional[Dict[str, Any]], List[Any], List[float]]:
@@ -77,7 +73,7 @@ def read_bag(path: str) -> Tuple[Optional[Dict[str, Any]], List[Any], List[float
                 if connection.topic == TRACKED:
                     tracked.append(msg)
                 elif connection.topic == PREDICTIONS:
-                    stamps.append(_seconds(msg.header.stamp))
+                    stamps.append(header_stamp(msg.header))
                 elif config is None:
                     data = parse_yaml(msg.data, source="%s %s" % (path, SCENARIO))
                     config = ((data or {}).get("run") or {}).get("predictor_config")
@@ -98,13 +94,13 @@ def replay(config: Dict[str, Any], tracked: List[Any], stamps: List[float], path
     predictor.calibrator.log = []
     by_stamp = {}
     for msg in tracked:
-        by_stamp.setdefault(round(_seconds(msg.header.stamp), 9), msg)
+        by_stamp.setdefault(round(header_stamp(msg.header), 9), msg)
     for stamp in sorted(set(round(s, 9) for s in stamps)):  # each forecast's stamp once, in time order
         msg = by_stamp.get(stamp)
         if msg is None:
             continue
         try:
-            snapshot = decode_agent_array(msg, _seconds)
+            snapshot = decode_agent_array(msg, header_stamp(msg.header))
         except MessageError as exc:
             raise CalibrationError("%s: %s at %.3f s: %s" % (path, TRACKED, stamp, exc)) from None
         predictor.predict(snapshot)
@@ -160,13 +156,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     if args.per_cell < 1:
         parser.error("--per-cell must be >= 1")
+    try:
+        check_output_file(args.out, "--out")
+        base = None
+        if args.predictor_config:
+            base = PREDICTOR_SCHEMA.validate(load_yaml(args.predictor_config), where=args.predictor_config)
+    except (ConfigError, OutputPathError) as exc:
+        print("calibrate_predictor: %s" % exc, file=sys.stderr)
+        return 2
     if args.scenario:
         if not args.bags:
             parser.error("--scenario needs --bags DIR")
         if args.runs < 1 or args.jobs < 1 or args.run_seed < 0:
             parser.error("--runs and --jobs must be >= 1, --run-seed >= 0")
         try:
-            check_output_file(args.out, "--out")
             failed_runs = run_calibration_runs(args.scenario, args.runs, args.run_seed, args.bags, args.jobs,
                                                not args.no_progress)
         except (ConfigError, OutputPathError, FileNotFoundError) as exc:
@@ -177,14 +180,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                   file=sys.stderr)
             return 1
         args.paths = [args.bags]
-    try:
-        check_output_file(args.out, "--out")
-        base = None
-        if args.predictor_config:
-            base = PREDICTOR_SCHEMA.validate(load_yaml(args.predictor_config), where=args.predictor_config)
-    except (ConfigError, OutputPathError) as exc:
-        print("calibrate_predictor: %s" % exc, file=sys.stderr)
-        return 2
     if not args.paths:
         parser.error("give bags (BAG_OR_DIR) or --scenario")
     bags = [b for b in find_bags(args.paths) if b.endswith(".bag")]

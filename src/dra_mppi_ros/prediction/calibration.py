@@ -60,7 +60,9 @@ Gaussian shape and only its covariance is learnt:
    ``(k + 1) dt`` after its forecast; rare, synchronised events (every pedestrian of a circle crossing turning
    round at its goal at about the same time) are then always missing from the window when they matter (the
    circle crossings' 95 % regions held 76-87 % at steps 10 / 20 online only). The offline set holds them at the
-   rate they occur, and a new run starts calibrated instead of with the paper's model.
+   rate they occur, and a new run starts calibrated instead of with the paper's model. Measured (sweep.md,
+   round 6): +4-5 points there, not the whole gap: a forecast whose track breaks is never checked, online or
+   offline, and tracks broke where pedestrians turn (the tracker's gate was widened for that). Off by default.
 
 The state is per predictor instance: the headless runner makes one predictor per run (each run learns from
 its own start), the ROS predictor node one per process (it keeps learning over its sliding window; a clock

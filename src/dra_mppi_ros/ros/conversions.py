@@ -96,7 +96,7 @@ def odometry_to_state(msg: Odometry) -> np.ndarray:
 # -- pedestrians --------------------------------------------------------------------------------------
 def agent_array_to_snapshot(msg: AgentArray) -> AgentSnapshot:
     """AgentArray -> AgentSnapshot (:func:`dra_mppi_ros.codec.decode_agent_array`, genpy's stamps)."""
-    return decode_agent_array(msg, to_seconds)
+    return decode_agent_array(msg, to_seconds(msg.header.stamp))
 
 
 def pose_array_to_positions(msg: PoseArray) -> np.ndarray:
