@@ -14,6 +14,6 @@ Each update returns an :class:`~dra_mppi_ros.types.AgentSnapshot` of the confirm
 from __future__ import annotations
 
 from dra_mppi_ros.tracking.config import TRACKER_SCHEMA, chi2_gate
-from dra_mppi_ros.tracking.tracker import DIAGNOSTIC_KEYS, MultiTargetTracker, Track
+from dra_mppi_ros.tracking.tracker import DIAGNOSTIC_KEYS, MultiTargetTracker
 
-__all__ = ["DIAGNOSTIC_KEYS", "MultiTargetTracker", "TRACKER_SCHEMA", "Track", "chi2_gate"]
+__all__ = ["DIAGNOSTIC_KEYS", "MultiTargetTracker", "TRACKER_SCHEMA", "chi2_gate"]

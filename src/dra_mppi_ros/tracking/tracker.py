@@ -31,8 +31,7 @@ from __future__ import annotations
 import logging
 import math
 import os
-from dataclasses import dataclass
-from typing import Any, Dict, Mapping, Optional, Union
+from typing import Any, Dict, List, Mapping, Optional, Union
 
 import numpy as np
 
@@ -64,36 +63,57 @@ DIAGNOSTIC_KEYS = (
 )
 
 
-@dataclass
-class Track:
-    """One pedestrian's filter state and life-cycle counters.
+class _Tracks:
+    """All tracks of a tracker, in the order they were started: their filters stacked (``x`` [N, 4, 1], ``P``
+    [N, 4, 4], :mod:`~dra_mppi_ros.tracking.kalman`) and their life-cycle counters, one list entry per track.
 
-    ``x`` [4, 1] = ``[x, y, vx, vy]``, ``P`` [4, 4] (:mod:`~dra_mppi_ros.tracking.kalman`); ``id`` is the
-    published id (the label for labelled input, drawn at confirmation for unlabelled input, None while tentative).
+    ``ids``: the published id (the label for labelled input, drawn at confirmation for unlabelled input, None
+    while tentative). One stack instead of an object per track: every message steps all the filters at once,
+    and stacking them anew per message was most of the tracker's time.
     """
 
-    x: np.ndarray
-    P: np.ndarray
-    last_update: float
-    hits: int = 1
-    confirmed: bool = False
-    id: Optional[int] = None
+    def __init__(self) -> None:
+        self.x = np.zeros((0, 4, 1))
+        self.P = np.zeros((0, 4, 4))
+        self.last_update: List[float] = []
+        self.hits: List[int] = []
+        self.confirmed: List[bool] = []
+        self.ids: List[Optional[int]] = []
 
-    def state(self, radius: float) -> AgentState:
-        return agent_states([self], radius)[0]
+    def __len__(self) -> int:
+        return len(self.ids)
 
+    def add(self, x: np.ndarray, p: np.ndarray, stamp: float, label: Optional[int]) -> int:
+        """Append a tentative track (``x`` [4, 1], ``P`` [4, 4]) updated at ``stamp``; returns its index."""
+        self.x = np.concatenate([self.x, x[None]])
+        self.P = np.concatenate([self.P, p[None]])
+        self.last_update.append(stamp)
+        self.hits.append(1)
+        self.confirmed.append(False)
+        self.ids.append(label)
+        return len(self.ids) - 1
 
-def agent_states(tracks, radius: float):
-    """The :class:`AgentState` of each track of ``tracks`` (their arrays copied once, all together)."""
-    if not tracks:
-        return []
-    x = np.stack([t.x[:, 0] for t in tracks])  # [N, 4]
-    p = np.stack([t.P for t in tracks])  # [N, 4, 4]
-    return [
-        AgentState(id=int(t.id), position=x[i, 0:2], velocity=x[i, 2:4], radius=radius,
-                   position_covariance=p[i, 0:2, 0:2], velocity_covariance=p[i, 2:4, 2:4])
-        for i, t in enumerate(tracks)
-    ]
+    def keep(self, keep: List[bool]) -> None:
+        """Drop the tracks whose entry of ``keep`` is False (the others keep their order)."""
+        mask = np.array(keep, dtype=bool)
+        self.x, self.P = self.x[mask], self.P[mask]
+        for name in ("last_update", "hits", "confirmed", "ids"):
+            setattr(self, name, [value for value, kept in zip(getattr(self, name), keep) if kept])
+
+    def indices(self, confirmed: bool) -> List[int]:
+        return [i for i, c in enumerate(self.confirmed) if c == confirmed]
+
+    def states(self, indices: List[int], radius: float) -> List[AgentState]:
+        """The :class:`AgentState` of the tracks at ``indices`` (their arrays copied once, all together)."""
+        if not indices:
+            return []
+        x = self.x[indices, :, 0]  # [N, 4]
+        p = self.P[indices]  # [N, 4, 4]
+        return [
+            AgentState(id=int(self.ids[track]), position=x[i, 0:2], velocity=x[i, 2:4], radius=radius,
+                       position_covariance=p[i, 0:2, 0:2], velocity_covariance=p[i, 2:4, 2:4])
+            for i, track in enumerate(indices)
+        ]
 
 
 class MultiTargetTracker:
@@ -120,8 +140,7 @@ class MultiTargetTracker:
 
     def reset(self) -> None:
         """Forget all tracks, the last stamp, the input kind and the counts (ids keep increasing)."""
-        self._tracks: Dict[int, Track] = {}
-        self._next_key = 0
+        self._tracks = _Tracks()
         self._next_id = getattr(self, "_next_id", 0)
         self._last_stamp: Optional[float] = None
         self._mode: Optional[str] = None
@@ -132,8 +151,8 @@ class MultiTargetTracker:
     def diagnostics(self) -> Dict[str, int]:
         """Counts (:data:`DIAGNOSTIC_KEYS`) plus the current ``confirmed_tracks`` and ``tentative_tracks``."""
         counts = dict(self._counts)
-        counts["confirmed_tracks"] = sum(1 for t in self._tracks.values() if t.confirmed)
-        counts["tentative_tracks"] = sum(1 for t in self._tracks.values() if not t.confirmed)
+        counts["confirmed_tracks"] = sum(self._tracks.confirmed)
+        counts["tentative_tracks"] = len(self._tracks) - counts["confirmed_tracks"]
         return counts
 
     @property
@@ -144,8 +163,8 @@ class MultiTargetTracker:
     def snapshot(self) -> AgentSnapshot:
         """The confirmed tracks at the last processed stamp (an empty snapshot at 0 before any)."""
         radius = self.config["agent_radius"]
-        confirmed = sorted((t for t in self._tracks.values() if t.confirmed), key=lambda t: t.id)
-        agents = agent_states(confirmed, radius)
+        ids = self._tracks.ids
+        agents = self._tracks.states(sorted(self._tracks.indices(True), key=lambda i: ids[i]), radius)
         return AgentSnapshot(stamp=self._last_stamp if self._last_stamp is not None else 0.0,
                              agents=agents, frame_id=self._frame_id)
 
@@ -214,14 +233,12 @@ class MultiTargetTracker:
         if self._last_stamp is None or not self._tracks:
             return
         dt = stamp - self._last_stamp
-        tracks = list(self._tracks.values())
-        x, p = kalman.predict(np.stack([t.x for t in tracks]), np.stack([t.P for t in tracks]),
-                              kalman.transition(dt), kalman.process_noise(dt, self.config["process_noise_std"]))
-        for track, track_x, track_p in zip(tracks, x, p):
-            track.x, track.P = track_x, track_p
+        tracks = self._tracks
+        tracks.x, tracks.P = kalman.predict(tracks.x, tracks.P, kalman.transition(dt),
+                                            kalman.process_noise(dt, self.config["process_noise_std"]))
 
     def _match_labelled(self, clean: detections.CleanDetections):
-        by_label = {t.id: key for key, t in self._tracks.items()}
+        by_label = {label: index for index, label in enumerate(self._tracks.ids)}
         matched, new_positions, new_labels = [], [], []
         for label, position in zip(clean.ids.tolist(), clean.positions):
             key = by_label.get(label)
@@ -239,12 +256,11 @@ class MultiTargetTracker:
         matched = []
         free = np.arange(positions.shape[0])
         for confirmed in (True, False):
-            keys = [k for k, t in self._tracks.items() if t.confirmed == confirmed]
+            keys = self._tracks.indices(confirmed)
             if not keys or free.size == 0:
                 continue
-            tracks = [self._tracks[k] for k in keys]
-            predicted = np.array([t.x[0:2, 0] for t in tracks])
-            innovation = np.array([t.P[0:2, 0:2] for t in tracks]) + self._measurement_noise
+            predicted = self._tracks.x[keys, 0:2, 0]
+            innovation = self._tracks.P[keys, 0:2, 0:2] + self._measurement_noise
             costs = association.squared_mahalanobis(predicted, innovation, positions[free])
             pairs, _, unmatched = association.assign(costs, self._gate)
             matched.extend((keys[r], positions[free[c]]) for r, c in pairs)
@@ -252,45 +268,50 @@ class MultiTargetTracker:
         return matched, [positions[c] for c in free]
 
     def _correct(self, matched, stamp: float) -> None:
-        """Update the tracks of ``matched`` ((key, position [2]) pairs) with their detections at ``stamp``; tracks
+        """Update the tracks of ``matched`` ((index, position [2]) pairs) with their detections at ``stamp``; tracks
         are confirmed in the order of ``matched`` (the order their ids are drawn in)."""
         if not matched:
             return
-        tracks = [self._tracks[key] for key, _ in matched]
-        x, p = kalman.update(np.stack([t.x for t in tracks]), np.stack([t.P for t in tracks]),
+        tracks = self._tracks
+        indices = [index for index, _ in matched]
+        x, p = kalman.update(tracks.x[indices], tracks.P[indices],
                              np.array([position for _, position in matched], dtype=float), self._measurement_noise)
-        for track, track_x, track_p in zip(tracks, x, p):
-            track.x, track.P = track_x, track_p
-            track.last_update = stamp
-            track.hits += 1
-            if not track.confirmed and track.hits >= self.config["confirmation_hits"]:
-                self._confirm(track)
+        tracks.x[indices], tracks.P[indices] = x, p
+        for index in indices:
+            tracks.last_update[index] = stamp
+            tracks.hits[index] += 1
+            if not tracks.confirmed[index] and tracks.hits[index] >= self.config["confirmation_hits"]:
+                self._confirm(index)
 
-    def _confirm(self, track: Track) -> None:
-        track.confirmed = True
-        if track.id is None:
-            track.id = self._next_id
+    def _confirm(self, index: int) -> None:
+        tracks = self._tracks
+        tracks.confirmed[index] = True
+        if tracks.ids[index] is None:
+            tracks.ids[index] = self._next_id
             self._next_id += 1
         self._counts["births"] += 1
 
     def _retire_missed(self, stamp: float, updated) -> None:
         timeout = self.config["deletion_timeout"]
-        for key in [k for k in self._tracks if k not in updated]:
-            track = self._tracks[key]
-            if not track.confirmed:
-                del self._tracks[key]
+        tracks = self._tracks
+        keep = [True] * len(tracks)
+        for index in range(len(tracks)):
+            if index in updated:
+                continue
+            if not tracks.confirmed[index]:
+                keep[index] = False
                 self._counts["tentative_discarded"] += 1
-            elif stamp - track.last_update > timeout:
-                del self._tracks[key]
+            elif stamp - tracks.last_update[index] > timeout:
+                keep[index] = False
                 self._counts["deletions"] += 1
+        if not all(keep):
+            tracks.keep(keep)
 
     def _start_track(self, position: np.ndarray, stamp: float, label: Optional[int]) -> None:
         x, p = kalman.initial_state(position, self.config["measurement_noise_std"], self.config["initial_velocity_std"])
-        track = Track(x=x, P=p, last_update=stamp, id=label)
-        self._tracks[self._next_key] = track
-        self._next_key += 1
+        index = self._tracks.add(x, p, stamp, label)
         if self.config["confirmation_hits"] <= 1:
-            self._confirm(track)
+            self._confirm(index)
 
     def __repr__(self) -> str:
         counts = self.diagnostics
