@@ -259,3 +259,30 @@ def test_goal_is_approached_and_stopped_at():
     assert log["results"][-1].status == STATUS_GOAL_REACHED
     assert log["states"][:, 0].max() < 8.0 + 0.5
     assert log["states"][-1, 3] < 0.2
+
+
+def test_iterations_sample_around_the_previous_average_and_lower_the_cost():
+    planner = corridor_planner(num_samples=40, top_samples=10, mppi={"iterations": 3, "eta_max": 10.0})
+    centres = []
+    sample = planner._sample_controls
+
+    def spy(state, centre):
+        centres.append(centre.clone())
+        return sample(state, centre)
+
+    planner._sample_controls = spy
+    state = np.array([0.0, 0.0, 0.0, 1.0, 0.0])
+    prediction = cv_prediction(0.0, [[5.0, 0.2]], [[-0.5, 0.0]])
+    planner.plan(state, prediction, 0.0)
+    assert len(centres) == 3  # one sampling per iteration
+    np.testing.assert_array_equal(centres[0].numpy(), np.zeros((T, 2)))  # the first: around the warm start
+    assert float((centres[1] - centres[0]).abs().max()) > 1e-3 and float((centres[2] - centres[1]).abs().max()) > 1e-3
+
+    # Iterating refines: with few samples, the cheapest sample of the last iteration costs less than with one.
+    def min_costs(iterations):
+        log = closed_loop(corridor_planner(num_samples=40, top_samples=10, mppi={"iterations": iterations}), 10,
+                          pedestrians=[[6.0, 0.3]], velocities=[[-0.5, 0.0]])
+        return np.array([r.diagnostics.min_cost for r in log["results"]])
+
+    one, three = min_costs(1), min_costs(3)
+    assert np.mean(three) < np.mean(one), (one, three)

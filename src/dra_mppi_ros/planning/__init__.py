@@ -20,6 +20,9 @@ Choices beyond the paper (each a config switch; see ``config/planner.yaml``):
 - ``mppi.fallback_to_best``: when the averaged plan crosses the CP threshold but the lowest-cost sample
   does not (samples passing an agent on both sides average through it, the paper's Remark), that sample
   is applied. ``mppi.beta_updates_per_step``: up to 5 temperature updates per step on the current costs.
+- ``mppi.iterations`` (default 1, the paper): more MPPI iterations per control step, each sampling around the
+  previous one's weighted average. 2 at K = 1000 plans 0.4-1.1 s faster runs at 1.6 x the compute, and
+  2 x K = 500 is less safe than 1 x K = 1000 (docs/results/sweep.md, round 7).
 """
 
 from __future__ import annotations

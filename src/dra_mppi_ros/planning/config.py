@@ -52,6 +52,11 @@ MPPI_SCHEMA = Schema(
         "beta_updates_per_step": Field(
             "int", 5, "beta updates per control step on the current costs (1: once per step, as the paper)", minimum=1
         ),
+        "iterations": Field(
+            "int", 1, "MPPI iterations per control step, each sampling num_samples rollouts around the previous "
+            "iteration's weighted average (the first: around the warm start); the last one's average is the plan "
+            "(1: the paper; compute grows with it)", minimum=1
+        ),
         "fallback_to_best": Field(
             "bool", True, "when the averaged plan violates the safety criterion (CP > sigma; vanilla: overlap) and "
             "the lowest-cost sample does not, apply that sample instead (false: always the average, as the paper)"

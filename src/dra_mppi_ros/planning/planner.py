@@ -116,14 +116,15 @@ class MppiPlanner(GuardedPlanner):
         return self._warm.detach().cpu().numpy().copy()
 
     # ------------------------------------------------------------------ the step (GuardedPlanner.plan calls)
-    def _sample_controls(self, state: np.ndarray) -> torch.Tensor:
-        """Sampled control sequences V [K, T, 2]: noise around the warm start, then brake, then warm start."""
-        parts = [self.model.clamp_controls(self._warm.unsqueeze(0) + self.noise.sample())]
+    def _sample_controls(self, state: np.ndarray, centre: torch.Tensor) -> torch.Tensor:
+        """Sampled control sequences V [K, T, 2]: noise around ``centre`` [T, 2] (the warm start, or the previous
+        iteration's average), then brake, then ``centre`` itself."""
+        parts = [self.model.clamp_controls(centre.unsqueeze(0) + self.noise.sample())]
         if self._use_brake:
             brake = self.model.brake_controls(state, self.horizon, self.dt)
             parts.append(torch.as_tensor(brake, dtype=self.dtype, device=self.device).unsqueeze(0))
         if self._use_warm:
-            parts.append(self._warm.unsqueeze(0))
+            parts.append(centre.unsqueeze(0))
         return torch.cat(parts, dim=0)
 
     def _rollout_plan(self, state_t: torch.Tensor, controls: torch.Tensor, ctx: CriticContext):
@@ -136,18 +137,20 @@ class MppiPlanner(GuardedPlanner):
 
     def _planned(self, state: np.ndarray, agents: PlanningAgents, start: float) -> PlanResult:
         state_t = torch.as_tensor(state, dtype=self.dtype, device=self.device)
-        traj, applied = self.model.rollout_components(state_t, self._sample_controls(state), self.dt,
-                                                      self._sample_speed_limit)
         ctx = CriticContext(self.path, self.path.project_point(state[:2])[0],
                             self.path.segment_window(state[:2], self._reach), self.weights, self.model.limits.v_max,
                             self.walls, agents, self.threshold, self.horizon, self.dt)
-        costs, over, _ = score(self.critics, traj, ctx)
-        costs = sanitize_costs(costs)
-        weights, eta, rho = self.temperature.weights(costs)
+        average = self._warm
+        for _ in range(self.config["mppi"]["iterations"]):  # each iteration samples around the last one's average
+            traj, applied = self.model.rollout_components(state_t, self._sample_controls(state, average), self.dt,
+                                                          self._sample_speed_limit)
+            costs, over, _ = score(self.critics, traj, ctx)
+            costs = sanitize_costs(costs)
+            weights, eta, rho = self.temperature.weights(costs)
+            average = weighted_controls(weights, applied)
         n_top = min(self.config["top_samples"], costs.shape[0])
         top_costs, top_idx = torch.topk(costs, max(n_top, 1), largest=False)
         best = int(top_idx[0])
-        average = weighted_controls(weights, applied)
         plan_states, plan_controls, plan_over, cp = self._rollout_plan(state_t, average, ctx)
         used_best = False
         if self._fallback_to_best and plan_over and not bool(over[best]):
