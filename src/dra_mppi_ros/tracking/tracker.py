@@ -69,7 +69,7 @@ class _Tracks:
 
     ``ids``: the published id (the label for labelled input, drawn at confirmation for unlabelled input, None
     while tentative). One stack instead of an object per track: every message steps all the filters at once,
-    and stacking them anew per message was most of the tracker's time.
+    and stacking per-track objects anew at every message took a quarter of the tracker's time.
     """
 
     def __init__(self) -> None:
