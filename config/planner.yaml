@@ -68,9 +68,7 @@ mppi:                           # Importance weights and the online temperature 
 # Cost weights (paper eq. cost): tracking, speed, rotation, risk, walls; vanilla collision terms.
 cost:
   v_ref: 2.0                    # reference speed [m/s] (paper: 2); range >= 0
-  # weight of the negative progress along the path at the last step [1/m] (8: faster and no less safe than 4 in crowds,
-  # 311 / 320 against 308 / 320 successes on tuning seeds 30200-30279, docs/results/sweep.md round 7); range >= 0
-  progress: 8.0
+  progress: 4.0                 # weight of the negative progress along the path at the last step [1/m]; range >= 0
   # weight of the squared lateral deviation from the path, per step [1/m^2] (0.3: room to pass round a crowd; 1.0
   # before; tuning seeds 30000-30039, docs/results/sweep.md); range >= 0
   lateral: 0.3

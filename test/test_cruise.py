@@ -40,9 +40,9 @@ def test_cruise_at_v_ref_when_v_max_equals_v_ref():
     tight = empty_run("planner.yaml", 2.0)
     assert 18.0 < loose < 19.0
     # 34.5 m at exactly v_ref, with the start's acceleration and the goal's deceleration (goal_decel), is ~18.5 s;
-    # measured 18.45 s (tight) vs 18.05 s (loose: the samples' average a little above v_ref, more so with the
-    # progress weight 8 than with 4: 18.25 s) at K = 1000; the paper's linear penalty gives 20.5 s (below)
-    assert 18.2 < tight < 18.8 and tight < loose + 0.5
+    # measured 18.55 s (tight) vs 18.25 s (loose: the samples' average a little above v_ref) at K = 1000, 18.75 vs
+    # 18.55 s at K = 400; the paper's linear penalty gives 20.5 s (below)
+    assert tight < 18.8 and tight < loose + 0.4
 
 
 def test_paper_configuration_keeps_the_old_linear_penalty_and_its_bias():

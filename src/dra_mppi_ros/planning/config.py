@@ -68,9 +68,8 @@ MPPI_SCHEMA = Schema(
 COST_SCHEMA = Schema(
     {
         "v_ref": Field("float", 2.0, "reference speed [m/s] (paper: 2)", minimum=0.0),
-        "progress": Field("float", 8.0, "weight of the negative progress along the path at the last step [1/m] "
-                          "(8: faster and no less safe than 4 in crowds, 311 / 320 against 308 / 320 successes on "
-                          "tuning seeds 30200-30279, docs/results/sweep.md round 7)", minimum=0.0),
+        "progress": Field("float", 4.0, "weight of the negative progress along the path at the last step [1/m]",
+                          minimum=0.0),
         "lateral": Field("float", 0.3, "weight of the squared lateral deviation from the path, per step [1/m^2] "
                          "(0.3: room to pass round a crowd; 1.0 before; tuning seeds 30000-30039, "
                          "docs/results/sweep.md)", minimum=0.0),
