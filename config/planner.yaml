@@ -58,8 +58,8 @@ mppi:                           # Importance weights and the online temperature 
   # beta updates per control step on the current costs (1: once per step, as the paper); range >= 1
   beta_updates_per_step: 5
   # MPPI iterations per control step, each sampling num_samples rollouts around the previous iteration's weighted
-  # average (the first: around the warm start); the last one's average is the plan (1: the paper; compute grows with
-  # it); range >= 1
+  # average (the first: around the warm start), the temperature adapted at each; the last one's average is the plan (1:
+  # the paper; compute grows with it); range >= 1
   iterations: 1
   # when the averaged plan violates the safety criterion (CP > sigma; vanilla: overlap) and the lowest-cost sample does
   # not, apply that sample instead (false: always the average, as the paper)

@@ -262,7 +262,7 @@ def test_goal_is_approached_and_stopped_at():
 
 
 def test_iterations_sample_around_the_previous_average_and_lower_the_cost():
-    planner = corridor_planner(num_samples=40, top_samples=10, mppi={"iterations": 3, "eta_max": 10.0})
+    planner = corridor_planner(num_samples=40, top_samples=10, mppi={"iterations": 3})
     centres = []
     sample = planner._sample_controls
 

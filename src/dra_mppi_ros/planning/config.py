@@ -54,8 +54,8 @@ MPPI_SCHEMA = Schema(
         ),
         "iterations": Field(
             "int", 1, "MPPI iterations per control step, each sampling num_samples rollouts around the previous "
-            "iteration's weighted average (the first: around the warm start); the last one's average is the plan "
-            "(1: the paper; compute grows with it)", minimum=1
+            "iteration's weighted average (the first: around the warm start), the temperature adapted at each; the "
+            "last one's average is the plan (1: the paper; compute grows with it)", minimum=1
         ),
         "fallback_to_best": Field(
             "bool", True, "when the averaged plan violates the safety criterion (CP > sigma; vanilla: overlap) and "
