@@ -88,7 +88,10 @@ def test_future_stamps_and_a_clock_jump_through_robot_launch(roscore, tmp_path):
     # +1000 s stamps: rejected, the robot brakes and the status says why
     future = _phase(log, "status", "future")
     reasons = [e[3] for e in future if e[2] != 0]
-    assert any("odometry rejected: stamped 1000.00 s in the future" in r for r in reasons), future
+    # the offset the planner reads is 1000 s give or take the tick between its clock and the stamp (1000.05 s seen)
+    offsets = [float(m.group(1)) for m in (re.search(r"odometry rejected: stamped ([0-9.]+) s in the future", r)
+                                            for r in reasons) if m]
+    assert any(abs(offset - 1000.0) <= 0.15 for offset in offsets), future
     assert any(e[2] == 0.0 and e[3] == 0.0 for e in _phase(log, "cmd", "future"))
     # correct stamps again: the tracker's time was not moved, the robot drives on
     recover = _phase(log, "status", "recover")
