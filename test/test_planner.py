@@ -266,9 +266,9 @@ def test_iterations_sample_around_the_previous_average_and_lower_the_cost():
     centres = []
     sample = planner._sample_controls
 
-    def spy(state, centre):
+    def spy(centre, brake):
         centres.append(centre.clone())
-        return sample(state, centre)
+        return sample(centre, brake)
 
     planner._sample_controls = spy
     state = np.array([0.0, 0.0, 0.0, 1.0, 0.0])

@@ -116,13 +116,12 @@ class MppiPlanner(GuardedPlanner):
         return self._warm.detach().cpu().numpy().copy()
 
     # ------------------------------------------------------------------ the step (GuardedPlanner.plan calls)
-    def _sample_controls(self, state: np.ndarray, centre: torch.Tensor) -> torch.Tensor:
+    def _sample_controls(self, centre: torch.Tensor, brake: Optional[torch.Tensor]) -> torch.Tensor:
         """Sampled control sequences V [K, T, 2]: noise around ``centre`` [T, 2] (the warm start, or the previous
-        iteration's average), then brake, then ``centre`` itself."""
+        iteration's average), then ``brake`` [1, T, 2] (None: no braking sample), then ``centre`` itself."""
         parts = [self.model.clamp_controls(centre.unsqueeze(0) + self.noise.sample())]
-        if self._use_brake:
-            brake = self.model.brake_controls(state, self.horizon, self.dt)
-            parts.append(torch.as_tensor(brake, dtype=self.dtype, device=self.device).unsqueeze(0))
+        if brake is not None:
+            parts.append(brake)
         if self._use_warm:
             parts.append(centre.unsqueeze(0))
         return torch.cat(parts, dim=0)
@@ -140,9 +139,13 @@ class MppiPlanner(GuardedPlanner):
         ctx = CriticContext(self.path, self.path.project_point(state[:2])[0],
                             self.path.segment_window(state[:2], self._reach), self.weights, self.model.limits.v_max,
                             self.walls, agents, self.threshold, self.horizon, self.dt)
+        brake = None  # the braking sample depends on the state alone: built once for all iterations
+        if self._use_brake:
+            brake = torch.as_tensor(self.model.brake_controls(state, self.horizon, self.dt), dtype=self.dtype,
+                                    device=self.device).unsqueeze(0)
         average = self._warm
         for _ in range(self.config["mppi"]["iterations"]):  # each iteration samples around the last one's average
-            traj, applied = self.model.rollout_components(state_t, self._sample_controls(state, average), self.dt,
+            traj, applied = self.model.rollout_components(state_t, self._sample_controls(average, brake), self.dt,
                                                           self._sample_speed_limit)
             costs, over, _ = score(self.critics, traj, ctx)
             costs = sanitize_costs(costs)

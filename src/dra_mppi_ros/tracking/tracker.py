@@ -223,7 +223,7 @@ class MultiTargetTracker:
             matched, unmatched_positions = self._match_unlabelled(clean.positions)
             unmatched_labels = [None] * len(unmatched_positions)
         self._correct(matched, stamp)
-        self._retire_missed(stamp, {key for key, _ in matched})
+        self._retire_missed(stamp, {index for index, _ in matched})
         for position, label in zip(unmatched_positions, unmatched_labels):
             self._start_track(position, stamp, label)
         self._last_stamp = stamp
@@ -241,12 +241,12 @@ class MultiTargetTracker:
         by_label = {label: index for index, label in enumerate(self._tracks.ids)}
         matched, new_positions, new_labels = [], [], []
         for label, position in zip(clean.ids.tolist(), clean.positions):
-            key = by_label.get(label)
-            if key is None:
+            index = by_label.get(label)
+            if index is None:
                 new_positions.append(position)
                 new_labels.append(label)
             else:
-                matched.append((key, position))
+                matched.append((index, position))
         return matched, new_positions, new_labels
 
     def _match_unlabelled(self, positions: np.ndarray):
@@ -256,14 +256,14 @@ class MultiTargetTracker:
         matched = []
         free = np.arange(positions.shape[0])
         for confirmed in (True, False):
-            keys = self._tracks.indices(confirmed)
-            if not keys or free.size == 0:
+            rows = self._tracks.indices(confirmed)
+            if not rows or free.size == 0:
                 continue
-            predicted = self._tracks.x[keys, 0:2, 0]
-            innovation = self._tracks.P[keys, 0:2, 0:2] + self._measurement_noise
+            predicted = self._tracks.x[rows, 0:2, 0]
+            innovation = self._tracks.P[rows, 0:2, 0:2] + self._measurement_noise
             costs = association.squared_mahalanobis(predicted, innovation, positions[free])
             pairs, _, unmatched = association.assign(costs, self._gate)
-            matched.extend((keys[r], positions[free[c]]) for r, c in pairs)
+            matched.extend((rows[r], positions[free[c]]) for r, c in pairs)
             free = free[unmatched]
         return matched, [positions[c] for c in free]
 
