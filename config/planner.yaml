@@ -23,9 +23,7 @@ seed: 0                         # seed of the Halton set and of the Monte Carlo 
 # K rollouts per step, brake and warm-start samples included (paper: 400; 1000: 295 / 300 against 290 / 300 successes on
 # fresh seeds 40000-40099, docs/results/sweep.md, ~10 ms a step on one CPU thread); range >= 3
 num_samples: 1000
-# T steps (paper: 20, config/planner_paper.yaml; 15 = 3 s: 394 / 400 against 384 / 400 successes and 0.3-1.2 s faster on
-# tuning seeds, docs/results/sweep.md round 8); range >= 2
-horizon: 15
+horizon: 20                     # T steps (paper: 20); range >= 2
 dt: 0.2                         # step length [s] (paper: 0.2); range >= 0.001
 n_mc: 20000                     # Monte Carlo points per step for monte_carlo (paper: 20000); range >= 1
 risk_threshold: 0.05            # CP threshold sigma (paper: 0.05); range [0, 1]

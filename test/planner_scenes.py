@@ -16,7 +16,6 @@ COMBINED_RADIUS = 0.6  # robot 0.3 + pedestrian 0.3
 def corridor_planner(**overrides):
     base = {
         "device": "cpu",
-        "horizon": T,  # the scenes are built for T = 20 (the paper's; the shipped default is 15)
         "reference": {"path": [[0.0, 0.0], [80.0, 0.0]]},
         "boundary": {"y_min": -3.0, "y_max": 3.0},
     }

@@ -47,13 +47,12 @@ def one_thread():
 
 
 # ---------------------------------------------------------------------------------------------- config
-def test_defaults_and_the_paper_config():
-    # config/planner.yaml is the rendering of PLANNER_SCHEMA (test_config_render); it keeps the paper's dt,
-    # N_mc, sigma and v_ref, with K = 1000 instead of 400 and T = 15 instead of 20 (docs/results/sweep.md);
-    # config/planner_paper.yaml is the paper's throughout
+def test_defaults_are_the_papers():
+    # config/planner.yaml is the rendering of PLANNER_SCHEMA (test_config_render); it keeps the paper's T, dt,
+    # N_mc, sigma and v_ref, with K = 1000 instead of 400; config/planner_paper.yaml is the paper's throughout
     def key(cfg):
         return (cfg["num_samples"], cfg["horizon"], cfg["dt"], cfg["n_mc"], cfg["risk_threshold"], cfg["cost"]["v_ref"])
-    assert key(PLANNER_SCHEMA.defaults()) == (1000, 15, 0.2, 20000, 0.05, 2.0)
+    assert key(PLANNER_SCHEMA.defaults()) == (1000, 20, 0.2, 20000, 0.05, 2.0)
     paper = PLANNER_SCHEMA.validate(load_yaml(os.path.join(ROOT, "config", "planner_paper.yaml")))
     assert key(paper) == (400, 20, 0.2, 20000, 0.05, 2.0)
 

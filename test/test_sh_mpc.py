@@ -140,7 +140,7 @@ def test_removal_count_meets_the_sample_and_discard_bound():
 
 def test_config_and_registry():
     cfg = validate_planner_config({"planner": "sh_mpc"})
-    assert cfg["horizon"] == 15 and cfg["dt"] == 0.2 and cfg["risk_threshold"] == 0.05
+    assert cfg["horizon"] == 20 and cfg["dt"] == 0.2 and cfg["risk_threshold"] == 0.05
     assert estimator_name_for(cfg) == ""
     planner = sh_mpc()
     assert planner.name == "sh_mpc" and planner.estimator_name == "" and planner.num_samples == 500

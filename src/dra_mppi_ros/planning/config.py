@@ -228,9 +228,7 @@ PLANNER_SCHEMA = Schema(
         "num_samples": Field("int", 1000, "K rollouts per step, brake and warm-start samples included (paper: "
                              "400; 1000: 295 / 300 against 290 / 300 successes on fresh seeds 40000-40099, "
                              "docs/results/sweep.md, ~10 ms a step on one CPU thread)", minimum=3),
-        "horizon": Field("int", 15, "T steps (paper: 20, config/planner_paper.yaml; 15 = 3 s: 394 / 400 against "
-                         "384 / 400 successes and 0.3-1.2 s faster on tuning seeds, docs/results/sweep.md round 8)",
-                         minimum=2),
+        "horizon": Field("int", 20, "T steps (paper: 20)", minimum=2),
         "dt": Field("float", 0.2, "step length [s] (paper: 0.2)", minimum=1e-3),
         "n_mc": Field("int", 20000, "Monte Carlo points per step for monte_carlo (paper: 20000)", minimum=1),
         "risk_threshold": Field("float", 0.05, "CP threshold sigma (paper: 0.05)", minimum=0.0, maximum=1.0),
