@@ -7,7 +7,7 @@ import math
 import pytest
 
 from dra_mppi_ros.evaluation import RunScore, summarize
-from dra_mppi_ros.evaluation.statistics import fisher_exact_p, percentiles, wilson_interval
+from dra_mppi_ros.evaluation.statistics import fisher_exact_p, mcnemar_exact_p, percentiles, wilson_interval
 from dra_mppi_ros.evaluation.tables import markdown_report, summary_csv
 
 
@@ -46,6 +46,16 @@ def test_fisher_exact_is_symmetric_and_small_for_clear_differences():
     assert fisher_exact_p(99, 100, 76, 100) == pytest.approx(fisher_exact_p(76, 100, 99, 100))
     assert fisher_exact_p(97, 100, 96, 100) > 0.5
     assert math.isnan(fisher_exact_p(1, 0, 1, 2))
+
+
+def test_mcnemar_exact_is_the_two_sided_binomial_of_the_discordant_pairs():
+    assert mcnemar_exact_p(0, 0) == 1.0 and mcnemar_exact_p(1, 0) == 1.0 and mcnemar_exact_p(3, 3) == 1.0
+    assert mcnemar_exact_p(0, 5) == pytest.approx(2 * 0.5**5)  # all five discordant pairs one way
+    assert mcnemar_exact_p(6, 13) == mcnemar_exact_p(13, 6) == pytest.approx(0.16707, abs=1e-5)
+    # by enumeration: 2 * P(X <= 2), X ~ Binomial(10, 1/2)
+    assert mcnemar_exact_p(2, 8) == pytest.approx(2 * (1 + 10 + 45) / 2**10)
+    with pytest.raises(ValueError):
+        mcnemar_exact_p(-1, 3)
 
 
 def test_percentiles():

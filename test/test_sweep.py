@@ -27,6 +27,33 @@ def test_pareto_front_keeps_the_undominated():
     assert sweep.pareto_front(points) == [True, True, False, True, True, True, False]
 
 
+def _row(scenario, seed, outcome, duration):
+    return dict(scenario=scenario, seed=seed, outcome=outcome, reached_goal=outcome != "timeout" and duration > 0,
+                task_duration=duration)
+
+
+def test_configurations_are_compared_seed_by_seed_with_the_first():
+    first = [_row("a", 0, "success", 20.0), _row("a", 1, "collision", 18.0), _row("a", 2, "success", 21.0),
+             _row("b", 0, "timeout", 60.0)]
+    second = [_row("a", 0, "success", 19.0), _row("a", 1, "success", 19.5), _row("a", 2, "collision", 20.0),
+              _row("b", 0, "success", 30.0), _row("b", 7, "success", 25.0)]  # seed 7 has no partner
+    configs = [{"k": 1}, {"k": 2}]
+    rows_by = {("k=1", "a"): first[:3], ("k=1", "b"): first[3:], ("k=2", "a"): second[:3], ("k=2", "b"): second[3:]}
+    table = {(r["config"], r["scenario"]): r for r in sweep.sweep_table(configs, ["a", "b"], rows_by)}
+    assert all(table[("k=1", s)][k] == "" for s in ("a", "b", "all") for k in sweep.PAIRED_FIELDS)
+    a = table[("k=2", "a")]
+    assert a["paired_runs"] == 3 and (a["success_only_here"], a["success_only_first"]) == (1, 1)
+    assert (a["collision_only_here"], a["collision_only_first"]) == (1, 1) and a["success_paired_p"] == 1.0
+    # durations over the pairs that both reach the goal: seed 0 (-1.0), seed 1 (+1.5), seed 2 (-1.0)
+    assert a["duration_paired_delta"] == pytest.approx((-1.0 + 1.5 - 1.0) / 3)
+    b = table[("k=2", "b")]
+    assert b["paired_runs"] == 1 and (b["success_only_here"], b["success_only_first"]) == (1, 0)
+    assert math.isnan(b["duration_paired_delta"])  # the first timed out: no pair reached the goal twice
+    pooled = table[("k=2", "all")]
+    assert pooled["paired_runs"] == 4 and (pooled["success_only_here"], pooled["success_only_first"]) == (2, 1)
+    assert pooled["success_paired_p"] == pytest.approx(1.0) and pooled["runs"] == 5
+
+
 def test_grid_and_values():
     params = [sweep.parse_param("cost.risk_soft=20, 200"), sweep.parse_param("robot.v_max=2.0,2.5"),
               sweep.parse_param("estimator=null")]
@@ -66,6 +93,7 @@ def test_tiny_sweep_runs_scores_writes_csv_and_plot_and_resumes(tmp_path, capsys
         ("robot.v_max=2.0", "all")]
     for row in rows:
         assert int(row["runs"]) == 2 and int(row["timeouts"]) + int(row["collisions"]) == 2  # 3 s: nobody arrives
+    assert rows[0]["paired_runs"] == "" and rows[1]["paired_runs"] == "2" and rows[3]["paired_runs"] == "2"
     assert os.path.getsize(out / "pareto.png") > 1000
     bags = sorted(os.listdir(out / "robot.v_max=1.0" / "tiny"))
     assert bags[:2] == ["tiny_dra_mppi_000.bag", "tiny_dra_mppi_001.bag"]

@@ -10,6 +10,11 @@ between planners, order statistics of durations and compute times.
 - **Fisher's exact test** (two-sided, ``scipy.stats.fisher_exact``; scipy is a dependency already) on the 2 x 2
   table successes / failures of two planners on the same scenario: the probability, under "both planners have
   the same SR", of a table at least as extreme as the one observed (tables no more likely than it).
+- **McNemar's exact test** (McNemar 1947; the exact, binomial form for small counts, Fagerland, Lydersen & Laake
+  2013, BMC Med. Res. Methodol. 13:91) for two configurations run on the *same* seeds: of the pairs whose outcomes
+  differ, ``b`` favour one and ``c`` the other; under "the same rate" ``b ~ Binomial(b + c, 1/2)``, and the
+  two-sided p-value is ``min(1, 2 P(X <= min(b, c)))``. Paired seeds remove the seed-to-seed variance that
+  Fisher's test on the two totals carries, so it is the test for sweeps and campaigns that share seeds.
 - **Percentiles**: numpy's default (linear interpolation between order statistics).
 """
 
@@ -51,6 +56,19 @@ def fisher_exact_p(successes_a: int, n_a: int, successes_b: int, n_b: int) -> fl
 
     table = [[successes_a, n_a - successes_a], [successes_b, n_b - successes_b]]
     return float(min(1.0, fisher_exact(table, alternative="two-sided")[1]))
+
+
+def mcnemar_exact_p(only_first: int, only_second: int) -> float:
+    """Two-sided exact McNemar p-value from the discordant pair counts (``only_first``: pairs where only the
+    first of two paired configurations has the outcome, ``only_second`` the reverse); 1.0 when none differ."""
+    if only_first < 0 or only_second < 0:
+        raise ValueError("discordant counts must be >= 0, got %r and %r" % (only_first, only_second))
+    n = only_first + only_second
+    if n == 0:
+        return 1.0
+    from scipy.stats import binom
+
+    return float(min(1.0, 2.0 * binom.cdf(min(only_first, only_second), n, 0.5)))
 
 
 def percentiles(values: Sequence[float], qs: Sequence[float]) -> Tuple[float, ...]:

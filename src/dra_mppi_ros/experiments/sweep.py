@@ -23,7 +23,10 @@ project's scorer (:func:`dra_mppi_ros.experiments.scoring.score_bags_on`, the sa
 
 Outputs: ``OUT/sweep.csv`` (one row per configuration and scenario, plus an ``all`` row per configuration
 pooling its scenarios: runs, successes, collisions, timeouts, SR with its 95 % Wilson interval, task duration
-mean / std / median over the runs that reached the goal, and whether the ``all`` row is on the Pareto front),
+mean / std / median over the runs that reached the goal, and whether the ``all`` row is on the Pareto front;
+every configuration but the first is also compared run by run with the first, on the same scenario and seed:
+the runs that succeed / collide only here or only in the first, McNemar's exact p of each, and the mean
+duration difference over the pairs that both reach the goal: put the reference value first in ``--param``),
 ``OUT/scores.csv`` (every bag's row) and ``OUT/pareto.png`` (SR against mean task duration per configuration,
 the front highlighted). A configuration is on the front when no other has an SR at least as high and a mean
 duration at most as long, one of them strictly.
@@ -42,6 +45,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import yaml
 
 from dra_mppi_ros.configuration import ConfigError
+from dra_mppi_ros.evaluation.statistics import mcnemar_exact_p, wilson_interval
 from dra_mppi_ros.experiments.backends import BackendError, LocalBackend, add_backend_arguments, backend_from_args
 from dra_mppi_ros.output_paths import OutputPathError, add_disk_space_argument, check_bag_space, check_output_dir
 
@@ -50,17 +54,6 @@ COUNTED = ("success", "collision", "timeout")
 
 
 # ---------------------------------------------------------------------------------------- statistics
-def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> Tuple[float, float]:
-    """95 % Wilson score interval of a proportion ``successes / n`` (``(nan, nan)`` for n = 0)."""
-    if n <= 0:
-        return math.nan, math.nan
-    p = successes / n
-    denominator = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denominator
-    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / denominator
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
 def pareto_front(points: Sequence[Tuple[float, float]]) -> List[bool]:
     """For points ``(sr, duration)``: True where no other point has ``sr' >= sr`` and ``duration' <= duration``
     with one strict (higher SR is better, shorter duration is better). NaN durations are never on the front."""
@@ -148,19 +141,52 @@ def summarize(rows: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
                 sr_high=high, duration_mean=mean, duration_std=std, duration_median=median)
 
 
+#: The paired columns of every configuration but the first (blank for the first, the reference).
+PAIRED_FIELDS = ("paired_runs", "success_only_here", "success_only_first", "success_paired_p", "collision_only_here",
+                 "collision_only_first", "collision_paired_p", "duration_paired_delta")
+
+
+def paired_with(rows: Sequence[Dict[str, Any]], reference: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
+    """``rows`` against the ``reference`` configuration's rows on the same scenario and seed: the discordant
+    pairs of success and of collision with McNemar's exact p (:func:`~dra_mppi_ros.evaluation.statistics.
+    mcnemar_exact_p`), and the mean task-duration difference (here minus reference) over the pairs that both
+    reached the goal. Rows without a seed (missing bags) are not paired."""
+    by_key = {(r["scenario"], int(r["seed"])): r for r in reference if int(r["seed"]) >= 0}
+    pairs = [(r, by_key[(r["scenario"], int(r["seed"]))]) for r in rows
+             if int(r["seed"]) >= 0 and (r["scenario"], int(r["seed"])) in by_key]
+    result: Dict[str, Any] = dict(paired_runs=len(pairs))
+    for outcome in ("success", "collision"):
+        here = sum(1 for r, f in pairs if r["outcome"] == outcome and f["outcome"] != outcome)
+        first = sum(1 for r, f in pairs if f["outcome"] == outcome and r["outcome"] != outcome)
+        result.update({"%s_only_here" % outcome: here, "%s_only_first" % outcome: first,
+                       "%s_paired_p" % outcome: mcnemar_exact_p(here, first)})
+    deltas = [float(r["task_duration"]) - float(f["task_duration"]) for r, f in pairs
+              if r.get("reached_goal") and f.get("reached_goal")]
+    result["duration_paired_delta"] = sum(deltas) / len(deltas) if deltas else math.nan
+    return result
+
+
 def sweep_table(configs: Sequence[Dict[str, Any]], scenarios: Sequence[str],
                 rows_by: Dict[Tuple[str, str], List[Dict[str, Any]]]) -> List[Dict[str, Any]]:
-    """One row per configuration and scenario and an ``all`` row per configuration (with ``pareto``)."""
+    """One row per configuration and scenario and an ``all`` row per configuration (with ``pareto``); every
+    configuration but the first is compared, seed by seed, with the first (:data:`PAIRED_FIELDS`)."""
     table = []
     overall = []
-    for values in configs:
+    reference: Dict[str, List[Dict[str, Any]]] = {}
+    for number, values in enumerate(configs):
         slug = config_slug(values)
         pooled: List[Dict[str, Any]] = []
-        for scenario in scenarios:
-            rows = rows_by.get((slug, scenario), [])
-            pooled.extend(rows)
-            table.append(dict(config=slug, scenario=scenario, **values, **summarize(rows)))
-        overall.append(dict(config=slug, scenario="all", **values, **summarize(pooled)))
+        for scenario in list(scenarios) + ["all"]:
+            rows = pooled if scenario == "all" else rows_by.get((slug, scenario), [])
+            if scenario != "all":
+                pooled.extend(rows)
+            if number == 0:
+                reference[scenario] = list(rows)
+                paired: Dict[str, Any] = {k: "" for k in PAIRED_FIELDS}
+            else:
+                paired = paired_with(rows, reference[scenario])
+            row = dict(config=slug, scenario=scenario, **values, **summarize(rows), **paired)
+            (overall if scenario == "all" else table).append(row)
     for row, on_front in zip(overall, pareto_front([(r["sr"], r["duration_mean"]) for r in overall])):
         row["pareto"] = on_front
     return table + overall
@@ -332,10 +358,17 @@ def run_sweep(args: argparse.Namespace) -> int:
                 "%s on %s, %d runs each, seeds %d-%d" % (args.planner, ", ".join(names), args.runs, args.seed,
                                                          args.seed + args.runs - 1))
     for row in sorted(overall, key=lambda r: (-r["sr"], r["duration_mean"])):
-        print("%s%-60s SR %5.1f %% [%4.1f, %5.1f]  coll %3d  timeout %3d  duration %.2f s (median %.2f)"
+        paired = ""
+        if row["paired_runs"] != "":
+            paired = ("  vs %s, %d paired runs: successes +%d / -%d (McNemar p %.2g), collisions +%d / -%d (p %.2g), "
+                      "duration %+.2f s" % (overall[0]["config"], row["paired_runs"], row["success_only_here"],
+                                            row["success_only_first"], row["success_paired_p"],
+                                            row["collision_only_here"], row["collision_only_first"],
+                                            row["collision_paired_p"], row["duration_paired_delta"]))
+        print("%s%-60s SR %5.1f %% [%4.1f, %5.1f]  coll %3d  timeout %3d  duration %.2f s (median %.2f)%s"
               % ("*" if row["pareto"] else " ", row["config"], 100 * row["sr"], 100 * row["sr_low"],
                  100 * row["sr_high"], row["collisions"], row["timeouts"], row["duration_mean"],
-                 row["duration_median"]))
+                 row["duration_median"], paired))
     print("sweep: %s, %s, %s" % tuple(os.path.join(args.out, f) for f in ("sweep.csv", "scores.csv", "pareto.png")))
     missing = sum(1 for r in score_rows if r["outcome"] in ("missing", "error"))
     return 1 if missing else 0
