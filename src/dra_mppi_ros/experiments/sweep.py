@@ -151,9 +151,11 @@ def paired_with(rows: Sequence[Dict[str, Any]], reference: Sequence[Dict[str, An
     pairs of success and of collision with McNemar's exact p (:func:`~dra_mppi_ros.evaluation.statistics.
     mcnemar_exact_p`), and the mean task-duration difference (here minus reference) over the pairs that both
     reached the goal. Rows without a seed (missing bags) are not paired."""
-    by_key = {(r["scenario"], int(r["seed"])): r for r in reference if int(r["seed"]) >= 0}
-    pairs = [(r, by_key[(r["scenario"], int(r["seed"]))]) for r in rows
-             if int(r["seed"]) >= 0 and (r["scenario"], int(r["seed"])) in by_key]
+    def key(row: Dict[str, Any]) -> Tuple[str, int]:
+        return row["scenario"], int(row["seed"])
+
+    by_key = {key(r): r for r in reference if int(r["seed"]) >= 0}
+    pairs = [(r, by_key[key(r)]) for r in rows if key(r) in by_key]
     result: Dict[str, Any] = dict(paired_runs=len(pairs))
     for outcome in ("success", "collision"):
         here = sum(1 for r, f in pairs if r["outcome"] == outcome and f["outcome"] != outcome)
@@ -175,13 +177,11 @@ def sweep_table(configs: Sequence[Dict[str, Any]], scenarios: Sequence[str],
     reference: Dict[str, List[Dict[str, Any]]] = {}
     for number, values in enumerate(configs):
         slug = config_slug(values)
-        pooled: List[Dict[str, Any]] = []
-        for scenario in list(scenarios) + ["all"]:
-            rows = pooled if scenario == "all" else rows_by.get((slug, scenario), [])
-            if scenario != "all":
-                pooled.extend(rows)
+        groups = [(scenario, rows_by.get((slug, scenario), [])) for scenario in scenarios]
+        groups.append(("all", [row for _, rows in groups for row in rows]))
+        for scenario, rows in groups:
             if number == 0:
-                reference[scenario] = list(rows)
+                reference[scenario] = rows
                 paired: Dict[str, Any] = {k: "" for k in PAIRED_FIELDS}
             else:
                 paired = paired_with(rows, reference[scenario])
