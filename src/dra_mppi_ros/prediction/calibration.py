@@ -420,7 +420,22 @@ class ResidualCalibrator:
         """Covariances [T, 2, 2] and scales [T] from ``residuals`` [T, W, 2] where ``valid`` [T, W], shrunk
         towards ``prior`` [T, 2, 2] and ``prior_scale`` [T] (default 1) (module docstring, steps 2 and 3);
         ``weights`` [T, W]: each residual's weight (None: 1 each; the offline set's, step 5)."""
+        second, quantile = self._moments(residuals, valid, prior, weights)
+        return second, self._scale(quantile, prior_scale)
+
+    def _scale(self, quantile, prior_scale: Optional[np.ndarray] = None) -> np.ndarray:
+        """The conformal scales [T] of :meth:`_moments`' ``quantile``, shrunk towards ``prior_scale`` [T]
+        (default 1)."""
+        empirical, n, enough = quantile
         prior_scale = np.ones(self.horizon) if prior_scale is None else prior_scale
+        return np.where(enough, (self.prior_weight * prior_scale + n * np.where(enough, empirical, 1.0))
+                        / (self.prior_weight + n), prior_scale)
+
+    def _moments(self, residuals: np.ndarray, valid: np.ndarray, prior: np.ndarray,
+                 weights: Optional[np.ndarray] = None):
+        """The shrunk second moments [T, 2, 2] of :meth:`_estimate` and ``(empirical, n, enough)``: the
+        residuals' conformal quantile under them / chi2 [T], their (weighted) count [T], whether a step has
+        ``min_samples`` [T] -- the sorting, done once however many prior scales are tried."""
         count = np.count_nonzero(valid, axis=1)
         w = valid.astype(float) if weights is None else np.where(valid, weights, 0.0)
         x = np.where(valid, residuals[..., 0], 0.0)
@@ -446,10 +461,7 @@ class ResidualCalibrator:
             reached = cumulative[np.arange(self.horizon), index] >= self.coverage * (n + 1.0) - 1e-9
             index = np.clip(np.where(reached, index, count - 1), 0, None)
             empirical = d2[np.arange(self.horizon), index] / self._chi2
-        enough = count >= self.min_samples
-        scale = np.where(enough, (self.prior_weight * prior_scale + n * np.where(enough, empirical, 1.0))
-                         / (self.prior_weight + n), prior_scale)
-        return second, scale
+        return second, (empirical, n, count >= self.min_samples)
 
     def _growth_prior(self, residuals: np.ndarray, valid: np.ndarray,
                       weights: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
@@ -499,14 +511,14 @@ class ResidualCalibrator:
         pooled_weights = None if weights is None else np.concatenate(list(weights), axis=1)
         prior = self._growth_prior(pooled, pooled_valid, pooled_weights)
         prior = self.prior if prior is None else prior
-        second, scale = self._estimate(pooled, pooled_valid, prior, weights=pooled_weights)
+        second, quantile = self._moments(pooled, pooled_valid, prior, pooled_weights)
+        scale = self._scale(quantile)
         count = np.count_nonzero(pooled_valid, axis=1)
         enough = count >= self.min_samples
         if np.any(enough):  # steps without data take the scale of those with data
             n = count if pooled_weights is None else np.sum(np.where(pooled_valid, pooled_weights, 0.0), axis=1)
             typical = float(np.sum(n[enough] * scale[enough]) / np.sum(n[enough]))
-            second, scale = self._estimate(pooled, pooled_valid, prior, np.full(self.horizon, typical),
-                                           weights=pooled_weights)
+            scale = self._scale(quantile, np.full(self.horizon, typical))
         if self.contexts == 1:
             self._covariances[0], self._scales[0] = scale[:, None, None] * second, scale
         else:
