@@ -3,6 +3,7 @@
 #   make test         setup, ruff, catkin_lint, pytest (unit + ROS integration tests)
 #   make demo         setup, one simulated crowd run through roslaunch, bag recorded and scored
 #   make experiments  RESULTS.md: the paper's Tables I/II, the stress suite, open space, the targets (~60 min: see README)
+#   make calibration  rebuild the circle crossings' offline residual sets config/calibration/*.npz (~1 min)
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
 
@@ -17,7 +18,7 @@ PKG_PARTS := package.xml CMakeLists.txt setup.py msg cfg scripts src config laun
 PKG_SRCS := package.xml CMakeLists.txt setup.py $(wildcard msg/*.msg) $(wildcard cfg/*.cfg) $(wildcard scripts/*)
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: help setup system-packages test lint unit demo experiments benchmark clean
+.PHONY: help setup system-packages test lint unit demo experiments calibration benchmark clean
 
 help:
 	@sed -n 's/^#   //p' Makefile
@@ -68,6 +69,17 @@ demo: setup
 
 experiments: setup
 	$(ROSENV) && $(PY) scripts/run_paper_experiments $(ARGS)  # e.g. make experiments ARGS="--quick"
+
+# The residual sets that scenarios name in predictor_overrides (calibration.offline: calibration/<scenario>.npz,
+# test/test_offline_calibration.py holds them to that name): 20 DRA-MPPI calibration runs per scenario on seeds
+# 50000-50019 (no table and no tuning run uses them), their offline set off, replayed through the predictor
+# (scripts/calibrate_predictor; README, "Offline calibration").
+CALIBRATED := $(basename $(notdir $(shell grep -l '^ *offline: *calibration/' config/scenarios/*.yaml)))
+calibration: setup
+	mkdir -p config/calibration
+	$(ROSENV) && for s in $(CALIBRATED); do \
+	  $(PY) scripts/calibrate_predictor --scenario config/scenarios/$$s.yaml --runs 20 --run-seed 50000 \
+	    --bags results/calibration/$$s --jobs 2 --out config/calibration/$$s.npz || exit 1; done
 
 benchmark: setup
 	$(ROSENV) && $(PY) scripts/benchmark_planner

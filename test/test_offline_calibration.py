@@ -167,3 +167,34 @@ def test_calibration_runs_switch_the_scenarios_offline_set_off(tmp_path):
     assert os.path.isfile(os.path.join(bags, "corridor_4_unimodal_dra_mppi_outcomes.jsonl"))
     assert read_residual_set(out, predictor="constant_velocity", horizon=20, dt=0.2, interaction_distance=1.5,
                              min_speed=0.2)["residuals"].shape[0] > 0
+
+
+def shipped_offline_scenarios():
+    """The shipped scenarios whose predictor_overrides name an offline residual set."""
+    from dra_mppi_ros.simulation.checks import load_scenario
+
+    directory = os.path.dirname(config_path("scenarios/corridor_12_unimodal.yaml"))
+    found = []
+    for name in sorted(os.listdir(directory)):
+        scenario = load_scenario(os.path.join(directory, name))
+        offline = (scenario.data["perception"].get("predictor_overrides") or {}).get("calibration", {}).get("offline")
+        if offline:
+            found.append((scenario, offline))
+    return found
+
+
+def test_the_shipped_residual_sets_fit_their_scenarios():
+    """Each shipped set (make calibration) is named calibration/<scenario>.npz, is accepted by the predictor its
+    scenario runs (a change to the predictor's horizon, dt or context rules makes this fail: rebuild the sets),
+    and holds residuals at every step of both contexts."""
+    from dra_mppi_ros.task.components import predictor_config_for
+
+    shipped = shipped_offline_scenarios()
+    assert {s.name for s, _ in shipped} == {"open_circle_crossing_5", "open_circle_crossing_15"}
+    for scenario, offline in shipped:
+        assert offline == "calibration/%s.npz" % scenario.name
+        config = predictor_config_for(scenario)
+        predictor = make_predictor(config)
+        counts = predictor.calibrator._offline_valid.sum(axis=2)
+        assert counts.shape == (2, config["horizon"]) and np.all(counts >= 100), (scenario.name, counts)
+        assert predictor.calibrator.scales().min() > 0.0

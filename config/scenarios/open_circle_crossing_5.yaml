@@ -46,7 +46,10 @@ perception:
   use_tracker: true
   predictor: constant_velocity
   tracker_overrides: {}
-  predictor_overrides: {}
+  predictor_overrides:        # offline calibration (README, "Offline calibration"; docs/results/sweep.md, round 9):
+    calibration:              # the humans turn round at their goals together, which the online window learns too late
+      offline: calibration/open_circle_crossing_5.npz   # make calibration: 20 runs, seeds 50000-50019
+      offline_weight: 4.0     # windows of weight per step and context beside the online window
 simulator: {}
 planner_overrides:
   robot:
