@@ -97,6 +97,14 @@ cost:
   # weight of sum_t CP_t |v_t| over the strict steps [s/m]: slow where a collision is likely (0: the paper); head-on 12,
   # seeds 1000-1019: 20/20 vs 19/20 (docs/results/sweep.md); range >= 0
   risk_speed: 200.0
+  # s: the robot is stalled when its progress along the path over the last stall_time seconds is below stall_progress x
+  # v_ref x stall_time; while stalled the soft and tail risk beyond risk_strict_steps is scaled by stall_risk_factor
+  # (the strict steps keep their constraint): a freezing robot waits for gaps a horizon of seconds does not see (null:
+  # off). Measured, off: 3 s on circle crossing 15, seeds 30320-30399, timeouts 10 -> 1 and collisions 0 -> 3 of 80
+  # (docs/results/sweep.md, round 10); range >= 0
+  stall_time: null
+  stall_progress: 0.25          # fraction of v_ref x stall_time below which the robot is stalled; range [0, 1]
+  stall_risk_factor: 0.25       # factor on the risk beyond the strict steps while stalled; range [0, 1]
   wall_hard: 1000.0             # cost per step closer to a wall than the margin; range >= 0
   wall_soft: 500.0              # cost per metre of wall-margin violation per step; range >= 0
   goal_decel: 1.0               # v_ref is capped at sqrt(2 * goal_decel * remaining path) [m/s^2]; range >= 0

@@ -232,6 +232,9 @@ def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any]) 
         cost = risk_cost(cp, threshold, w["risk_soft"], w["risk_hard"])
     else:
         profile = gamma ** torch.arange(steps, dtype=cp.dtype, device=cp.device)
+        tail_scale = float(w.get("tail_scale", 1.0))  # < 1 while the robot is stalled (MppiPlanner, stall_time)
+        if tail_scale != 1.0 and strict < steps:
+            profile = torch.cat([profile[:strict], profile[strict:] * tail_scale])
         over_f = over.to(cp.dtype)
         cost = w["risk_soft"] * (cp * profile).sum(dim=1) + w["risk_hard"] * over_f[:, :strict].sum(dim=1)
         if strict < steps:

@@ -66,6 +66,7 @@ class GuardedPlanner(LiveTuning, abc.ABC):
         agents = prepare_agents(prediction, now, self.dt, self.horizon, state[:2], self.robot_radius, self._reach,
                                 self.config["agents"]["covariance_floor"], self.device, self.dtype,
                                 dropped=checked.num_dropped if checked is not None else 0)
+        self.now = now  # the step's time, for planners that keep a history (MppiPlanner's stall detection)
         result = self._planned(state, agents, start)
         if checked is not None and checked.dropped and result.diagnostics.status == STATUS_OK:
             result.diagnostics.reason += "; dropped %d invalid agent(s): %s" % (checked.num_dropped,

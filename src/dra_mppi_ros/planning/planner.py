@@ -85,6 +85,8 @@ class MppiPlanner(GuardedPlanner):
         self._reach += cfg["agents"]["relevance_margin"]
         self._warm = torch.zeros((self.horizon, 2), dtype=self.dtype, device=self.device)
         self.steps = 0
+        self._progress: List[Tuple[float, float]] = []  # (now, arc length) of recent steps: stall detection
+        self.stalled = False
 
     # ------------------------------------------------------------------ set-up and live tuning
     def _apply_live(self, cfg: Dict[str, Any]) -> None:
@@ -107,6 +109,7 @@ class MppiPlanner(GuardedPlanner):
         self.temperature.reset()
         self.noise.reset()
         self.steps = 0
+        self._progress, self.stalled = [], False
         for critic in self.critics:
             critic.reset()
 
@@ -134,10 +137,33 @@ class MppiPlanner(GuardedPlanner):
         cp_np = None if cp is None else cp[0].detach().cpu().numpy().astype(float)
         return traj.stacked()[0], applied[0], bool(over[0]), cp_np
 
+    def _stall(self, now: float, s: float) -> bool:
+        """Whether the robot is stalled (``cost.stall_time``): its arc length ``s`` at ``now`` advanced less than
+        ``stall_progress * v_ref * stall_time`` over the last ``stall_time`` seconds (False until it has been
+        planning that long, and again after a clock that went back; never with ``risk_strict_steps`` null)."""
+        window = self.weights.get("stall_time")
+        if not window or self.weights.get("risk_strict_steps") is None:  # the paper form has no tail to relax
+            return False
+        if self._progress and now < self._progress[-1][0]:
+            self._progress = []
+        self._progress.append((float(now), float(s)))
+        while len(self._progress) > 1 and self._progress[1][0] <= now - window + 1e-9:
+            self._progress.pop(0)
+        first_t, first_s = self._progress[0]
+        if now - first_t < window - 1e-9:
+            return False
+        remaining = self.path.goal_s - s
+        if remaining <= self.goal_tolerance + 1e-9:
+            return False
+        return s - first_s < self.weights["stall_progress"] * self.weights["v_ref"] * window
+
     def _planned(self, state: np.ndarray, agents: PlanningAgents, start: float) -> PlanResult:
         state_t = torch.as_tensor(state, dtype=self.dtype, device=self.device)
-        ctx = CriticContext(self.path, self.path.project_point(state[:2])[0],
-                            self.path.segment_window(state[:2], self._reach), self.weights, self.model.limits.v_max,
+        start_s = self.path.project_point(state[:2])[0]
+        self.stalled = self._stall(getattr(self, "now", 0.0), start_s)
+        weights = dict(self.weights, tail_scale=self.weights["stall_risk_factor"]) if self.stalled else self.weights
+        ctx = CriticContext(self.path, start_s,
+                            self.path.segment_window(state[:2], self._reach), weights, self.model.limits.v_max,
                             self.walls, agents, self.threshold, self.horizon, self.dt)
         brake = None  # the braking sample depends on the state alone: built once for all iterations
         if self._use_brake:
@@ -177,6 +203,10 @@ class MppiPlanner(GuardedPlanner):
         diag.status, diag.reason = step_status(self._use_brake and best == self.num_noise_samples, diag.num_samples,
                                                diag.samples_over_threshold, used_best, plan_over,
                                                diag.steps_over_threshold)
+        if self.stalled:
+            diag.reason += "; stalled (under %.0f %% of v_ref for %.1f s): risk beyond step %s x %.2f" % (
+                100.0 * self.weights["stall_progress"], self.weights["stall_time"],
+                self.weights.get("risk_strict_steps"), self.weights["stall_risk_factor"])
         if not np.all(np.isfinite(command)):
             command = self.brake_command(state)
             diag.status, diag.reason = STATUS_ERROR, "non-finite plan: braking"
