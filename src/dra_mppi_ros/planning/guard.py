@@ -33,12 +33,16 @@ class GuardedPlanner(LiveTuning, abc.ABC):
     """
 
     path: Optional[ReferencePath]
+    #: The time of the step being planned (:meth:`plan`'s ``now``), for planners that keep a history of their steps
+    #: (MppiPlanner's stall detection).
+    now: float = 0.0
 
     def plan(self, state: Sequence[float], prediction: Optional[MixturePrediction] = None,
              now: float = 0.0) -> PlanResult:
         """Plan from ``state`` [5] = [x, y, psi, v, omega] given the agents' ``prediction`` at time ``now`` [s]."""
         start = time.perf_counter()
         state, now = check_plan_inputs(state, prediction, now)
+        self.now = now
         result = self._guarded(state, prediction, now, start)
         result.diagnostics.stamp = now
         return result
@@ -66,7 +70,6 @@ class GuardedPlanner(LiveTuning, abc.ABC):
         agents = prepare_agents(prediction, now, self.dt, self.horizon, state[:2], self.robot_radius, self._reach,
                                 self.config["agents"]["covariance_floor"], self.device, self.dtype,
                                 dropped=checked.num_dropped if checked is not None else 0)
-        self.now = now  # the step's time, for planners that keep a history (MppiPlanner's stall detection)
         result = self._planned(state, agents, start)
         if checked is not None and checked.dropped and result.diagnostics.status == STATUS_OK:
             result.diagnostics.reason += "; dropped %d invalid agent(s): %s" % (checked.num_dropped,

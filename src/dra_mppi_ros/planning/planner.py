@@ -152,15 +152,12 @@ class MppiPlanner(GuardedPlanner):
         first_t, first_s = self._progress[0]
         if now - first_t < window - 1e-9:
             return False
-        remaining = self.path.goal_s - s
-        if remaining <= self.goal_tolerance + 1e-9:
-            return False
         return s - first_s < self.weights["stall_progress"] * self.weights["v_ref"] * window
 
     def _planned(self, state: np.ndarray, agents: PlanningAgents, start: float) -> PlanResult:
         state_t = torch.as_tensor(state, dtype=self.dtype, device=self.device)
         start_s = self.path.project_point(state[:2])[0]
-        self.stalled = self._stall(getattr(self, "now", 0.0), start_s)
+        self.stalled = self._stall(self.now, start_s)
         weights = dict(self.weights, tail_scale=self.weights["stall_risk_factor"]) if self.stalled else self.weights
         ctx = CriticContext(self.path, start_s,
                             self.path.segment_window(state[:2], self._reach), weights, self.model.limits.v_max,
