@@ -74,7 +74,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Dict, Mapping, Optional
+from typing import Any, Dict, Mapping, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -147,6 +147,15 @@ def read_residual_set(path: str, *, predictor: Optional[str], horizon: int, dt: 
                           % (key, found))
     return dict(contexts=contexts, steps=steps, residuals=residuals, source=str(values.get("source", "")),
                 path=found)
+
+
+class _Quantile(NamedTuple):
+    """Per step [T]: the residuals' conformal quantile / chi2 (``empirical``), their (weighted) count ``n``, and
+    whether the step has ``min_samples`` residuals (``enough``)."""
+
+    empirical: np.ndarray
+    n: np.ndarray
+    enough: np.ndarray
 
 
 class ResidualCalibrator:
@@ -423,7 +432,7 @@ class ResidualCalibrator:
         second, quantile = self._moments(residuals, valid, prior, weights)
         return second, self._scale(quantile, prior_scale)
 
-    def _scale(self, quantile, prior_scale: Optional[np.ndarray] = None) -> np.ndarray:
+    def _scale(self, quantile: _Quantile, prior_scale: Optional[np.ndarray] = None) -> np.ndarray:
         """The conformal scales [T] of :meth:`_moments`' ``quantile``, shrunk towards ``prior_scale`` [T]
         (default 1)."""
         empirical, n, enough = quantile
@@ -432,10 +441,9 @@ class ResidualCalibrator:
                         / (self.prior_weight + n), prior_scale)
 
     def _moments(self, residuals: np.ndarray, valid: np.ndarray, prior: np.ndarray,
-                 weights: Optional[np.ndarray] = None):
-        """The shrunk second moments [T, 2, 2] of :meth:`_estimate` and ``(empirical, n, enough)``: the
-        residuals' conformal quantile under them / chi2 [T], their (weighted) count [T], whether a step has
-        ``min_samples`` [T] -- the sorting, done once however many prior scales are tried."""
+                 weights: Optional[np.ndarray] = None) -> Tuple[np.ndarray, _Quantile]:
+        """The shrunk second moments [T, 2, 2] of :meth:`_estimate` and the residuals' :class:`_Quantile` under
+        them -- the sorting, done once however many prior scales are tried."""
         count = np.count_nonzero(valid, axis=1)
         w = valid.astype(float) if weights is None else np.where(valid, weights, 0.0)
         x = np.where(valid, residuals[..., 0], 0.0)
@@ -461,7 +469,7 @@ class ResidualCalibrator:
             reached = cumulative[np.arange(self.horizon), index] >= self.coverage * (n + 1.0) - 1e-9
             index = np.clip(np.where(reached, index, count - 1), 0, None)
             empirical = d2[np.arange(self.horizon), index] / self._chi2
-        return second, (empirical, n, count >= self.min_samples)
+        return second, _Quantile(empirical, n, count >= self.min_samples)
 
     def _growth_prior(self, residuals: np.ndarray, valid: np.ndarray,
                       weights: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
@@ -513,10 +521,8 @@ class ResidualCalibrator:
         prior = self.prior if prior is None else prior
         second, quantile = self._moments(pooled, pooled_valid, prior, pooled_weights)
         scale = self._scale(quantile)
-        count = np.count_nonzero(pooled_valid, axis=1)
-        enough = count >= self.min_samples
+        n, enough = quantile.n, quantile.enough
         if np.any(enough):  # steps without data take the scale of those with data
-            n = count if pooled_weights is None else np.sum(np.where(pooled_valid, pooled_weights, 0.0), axis=1)
             typical = float(np.sum(n[enough] * scale[enough]) / np.sum(n[enough]))
             scale = self._scale(quantile, np.full(self.horizon, typical))
         if self.contexts == 1:
