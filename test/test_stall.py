@@ -25,7 +25,7 @@ def test_tail_scale_scales_only_the_steps_beyond_the_strict_ones():
     cp[0, 2] = 0.01   # strict part, under sigma
     cp[1, 12] = 0.2   # tail, over sigma (tail_hard 0)
     plain, over = risk_profile_cost(cp, 0.05, w)
-    scaled, over_scaled = risk_profile_cost(cp, 0.05, dict(w, tail_scale=0.25))
+    scaled, over_scaled = risk_profile_cost(cp, 0.05, w, tail_scale=0.25)
     assert torch.allclose(plain, torch.tensor([0.1, 2.0]))
     assert torch.allclose(scaled, torch.tensor([0.1, 0.5]))
     assert torch.equal(over, over_scaled)

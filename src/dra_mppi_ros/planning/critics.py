@@ -70,6 +70,7 @@ class CriticContext:
     threshold: float
     horizon: int
     dt: float
+    tail_scale: float = 1.0  # on the risk beyond the strict steps (< 1 while MppiPlanner is stalled: stall_time)
     _projection: Dict[int, Tuple[Any, ...]] = field(default_factory=dict, repr=False)
 
     def projection(self, traj: Trajectories):
@@ -200,14 +201,15 @@ class RiskCritic(Critic):
         cp = torch.as_tensor(cp, dtype=positions.dtype, device=positions.device)
         cp = torch.nan_to_num(cp, nan=1.0, posinf=1.0, neginf=0.0).clamp(0.0, 1.0)
         w = ctx.weights
-        cost, violates = risk_profile_cost(cp, ctx.threshold, w)
+        cost, violates = risk_profile_cost(cp, ctx.threshold, w, ctx.tail_scale)
         speed_weight = w.get("risk_speed", 0.0)
         if speed_weight > 0.0:
             cost = cost + speed_weight * risk_speed_cost(cp, traj.v[:, 1:], w)
         return CriticResult(cost, violates, cp)
 
 
-def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any]) -> Tuple[torch.Tensor, torch.Tensor]:
+def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any],
+                      tail_scale: float = 1.0) -> Tuple[torch.Tensor, torch.Tensor]:
     """``(cost [K], violates [K])`` of the CP ``cp`` [K, T] under the risk's time profile (``cost`` weights ``w``).
 
     Paper form (``risk_strict_steps`` null, ``risk_discount`` 1): ``sum_t omega_soft P_t + omega_hard 1[P_t >
@@ -221,6 +223,9 @@ def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any]) 
     by its size (an exact L1 penalty), not only by the count of violating steps. When every sample exceeds sigma
     (boxed in), the count alone prefers two steps at CP 0.9 to three at 0.06; with the excess term the robot
     takes the rollout that is least likely to collide. Rollouts under sigma pay nothing for it.
+
+    ``tail_scale`` multiplies the soft and tail terms of the steps beyond the strict ones (MppiPlanner's stall
+    relief, ``cost.stall_time``; 1: none).
     """
     steps = cp.shape[1]
     strict = w.get("risk_strict_steps")
@@ -232,7 +237,6 @@ def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any]) 
         cost = risk_cost(cp, threshold, w["risk_soft"], w["risk_hard"])
     else:
         profile = gamma ** torch.arange(steps, dtype=cp.dtype, device=cp.device)
-        tail_scale = float(w.get("tail_scale", 1.0))  # < 1 while the robot is stalled (MppiPlanner, stall_time)
         if tail_scale != 1.0 and strict < steps:
             profile = torch.cat([profile[:strict], profile[strict:] * tail_scale])
         over_f = over.to(cp.dtype)

@@ -158,10 +158,10 @@ class MppiPlanner(GuardedPlanner):
         state_t = torch.as_tensor(state, dtype=self.dtype, device=self.device)
         start_s = self.path.project_point(state[:2])[0]
         self.stalled = self._stall(self.now, start_s)
-        weights = dict(self.weights, tail_scale=self.weights["stall_risk_factor"]) if self.stalled else self.weights
         ctx = CriticContext(self.path, start_s,
-                            self.path.segment_window(state[:2], self._reach), weights, self.model.limits.v_max,
-                            self.walls, agents, self.threshold, self.horizon, self.dt)
+                            self.path.segment_window(state[:2], self._reach), self.weights, self.model.limits.v_max,
+                            self.walls, agents, self.threshold, self.horizon, self.dt,
+                            tail_scale=self.weights["stall_risk_factor"] if self.stalled else 1.0)
         brake = None  # the braking sample depends on the state alone: built once for all iterations
         if self._use_brake:
             brake = torch.as_tensor(self.model.brake_controls(state, self.horizon, self.dt), dtype=self.dtype,
