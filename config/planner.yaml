@@ -134,6 +134,21 @@ agents:                         # How predictions enter the planner.
   # vanilla_mppi: agent positions used (mean: mixture mean; modes: every mode with weight > 0); one of: mean, modes
   vanilla_prediction: mean
 
+  reaction:                     # Forecasts conditioned on the robot's plan (agents.reaction, DRA-MPPI only).
+    # dra_mppi: shift the forecast means beyond from_step by the pedestrians' expected reaction to the robot's nominal
+    # plan (dra_mppi_ros.planning.reaction); false: the forecasts as predicted (the paper). Measured, off: fewer
+    # circle-crossing timeouts, more collisions with pedestrians who do not react (docs/results/sweep.md, round 11)
+    enabled: false
+    gain: 1.0                   # g: the strength of every pedestrian's reaction (0: none); range >= 0
+    strength: 2.0               # A [m/s^2]: the repulsion at contact, gain 1; range >= 0
+    range: 2.0                  # B [m]: the repulsion's decay length; range >= 0.001
+    anisotropy: 0.35            # lambda: weight of a robot behind the pedestrian (1: isotropic); range [0, 1]
+    relaxation_time: 0.5        # tau [s]: the deviation's relaxation back to the forecast velocity; range >= 0.001
+    # steps 1..from_step keep the plain forecast (the near-term risk does not count on pedestrians stepping aside; 5 =
+    # cost.risk_strict_steps); later steps are shifted; range >= 0
+    from_step: 5
+    max_offset: 1.5             # m: the largest shift of a forecast mean; range >= 0
+
 sh_mpc:                         # planner: sh_mpc (scenario-based MPC, CasADi + IPOPT; planning/sh_mpc.py).
   scenarios: 500                # joint scenarios S sampled per step from the mixtures (all agents at once); range >= 10
   # beta: the bound P[violation probability > sigma] <= beta fixes how many support scenarios may be removed

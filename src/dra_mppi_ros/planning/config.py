@@ -148,6 +148,27 @@ REFERENCE_SCHEMA = Schema(
     doc="Reference path and goal.",
 )
 
+REACTION_SCHEMA = Schema(
+    {
+        "enabled": Field("bool", False, "dra_mppi: shift the forecast means beyond from_step by the pedestrians' "
+                         "expected reaction to the robot's nominal plan (dra_mppi_ros.planning.reaction); false: the "
+                         "forecasts as predicted (the paper). Measured, off: fewer circle-crossing timeouts, more "
+                         "collisions with pedestrians who do not react (docs/results/sweep.md, round 11)"),
+        "gain": Field("float", 1.0, "g: the strength of every pedestrian's reaction (0: none)", minimum=0.0),
+        "strength": Field("float", 2.0, "A [m/s^2]: the repulsion at contact, gain 1", minimum=0.0),
+        "range": Field("float", 2.0, "B [m]: the repulsion's decay length", minimum=1e-3),
+        "anisotropy": Field("float", 0.35, "lambda: weight of a robot behind the pedestrian (1: isotropic)",
+                            minimum=0.0, maximum=1.0),
+        "relaxation_time": Field("float", 0.5, "tau [s]: the deviation's relaxation back to the forecast velocity",
+                                 minimum=1e-3),
+        "from_step": Field("int", 5, "steps 1..from_step keep the plain forecast (the near-term risk does not count "
+                           "on pedestrians stepping aside; 5 = cost.risk_strict_steps); later steps are shifted",
+                           minimum=0),
+        "max_offset": Field("float", 1.5, "m: the largest shift of a forecast mean", minimum=0.0),
+    },
+    doc="Forecasts conditioned on the robot's plan (agents.reaction, DRA-MPPI only).",
+)
+
 AGENTS_SCHEMA = Schema(
     {
         "max_prediction_age": Field(
@@ -163,6 +184,7 @@ AGENTS_SCHEMA = Schema(
             "str", "mean", "vanilla_mppi: agent positions used (mean: mixture mean; modes: every mode with weight > 0)",
             choices=("mean", "modes"),
         ),
+        "reaction": REACTION_SCHEMA,
     },
     doc="How predictions enter the planner.",
 )

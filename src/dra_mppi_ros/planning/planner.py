@@ -26,6 +26,7 @@ from dra_mppi_ros.planning.critics import Critic, CriticContext, score
 from dra_mppi_ros.planning.device import resolve_device
 from dra_mppi_ros.planning.guard import GuardedPlanner
 from dra_mppi_ros.planning.mppi import TemperatureAdapter, sanitize_costs, shift_controls, weighted_controls
+from dra_mppi_ros.planning.reaction import ReactionModel
 from dra_mppi_ros.planning.reference import ReferencePath
 from dra_mppi_ros.planning.result import (
     STATUS_ERROR,
@@ -45,7 +46,8 @@ CriticFactory = Callable[..., Tuple[List[Critic], str, str]]
 class MppiPlanner(GuardedPlanner):
     """MPPI over ``critics`` (see the module docstring); ``name`` is the variant's registry name."""
 
-    def __init__(self, config: Mapping[str, Any], name: str, critics: CriticFactory) -> None:
+    def __init__(self, config: Mapping[str, Any], name: str, critics: CriticFactory, reactive: bool = False) -> None:
+        """``reactive``: the variant may condition its forecasts on its plan (``agents.reaction``)."""
         cfg = validate_planner_config(config)
         self.config, self.name = cfg, name
         if cfg["threads"] is not None:
@@ -69,6 +71,9 @@ class MppiPlanner(GuardedPlanner):
             increase=m["beta_increase"], beta_min=m["beta_min"], beta_max=m["beta_max"],
             updates_per_step=m["beta_updates_per_step"])
         self._make_critics = critics
+        self._reactive = reactive
+        #: Forecasts conditioned on the nominal plan (``agents.reaction``; None: off, or a variant without it).
+        self.reaction: Optional[ReactionModel] = None
         self._apply_live(cfg)
         # Samples may exceed v_max (paying ``overspeed``): a hard clamp would make every sample that tries
         # to speed up cheap (its excursion is cut off) and bias the weighted average above v_ref.
@@ -94,6 +99,8 @@ class MppiPlanner(GuardedPlanner):
         self.critics, self.estimator_name, self.plan_method = critics  # built first: may raise, nothing changed
         self.plan_critics = [c.for_plan() for c in self.critics if c.safety]
         self.config, self.threshold, self.weights = cfg, cfg["risk_threshold"], cfg["cost"]
+        reaction = cfg["agents"]["reaction"]
+        self.reaction = ReactionModel(reaction, self.dt) if self._reactive and reaction["enabled"] else None
 
     def set_boundary(self, y_min: Optional[float] = None, y_max: Optional[float] = None,
                      segments: Sequence[Sequence[float]] = (), margin: Optional[float] = None) -> None:
@@ -158,6 +165,10 @@ class MppiPlanner(GuardedPlanner):
         state_t = torch.as_tensor(state, dtype=self.dtype, device=self.device)
         start_s = self.path.project_point(state[:2])[0]
         self.stalled = self._stall(self.now, start_s)
+        if self.reaction is not None:  # the pedestrians' reactions to the plan every sample is drawn around
+            nominal, _ = self.model.rollout_components(state_t, self._warm.unsqueeze(0), self.dt)
+            plan_xy = nominal.stacked()[0, 1:, :2].detach().cpu().numpy().astype(float)
+            agents = self.reaction.condition(agents, state[:2], plan_xy)
         ctx = CriticContext(self.path, start_s,
                             self.path.segment_window(state[:2], self._reach), self.weights, self.model.limits.v_max,
                             self.walls, agents, self.threshold, self.horizon, self.dt,

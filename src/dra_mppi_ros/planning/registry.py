@@ -117,7 +117,8 @@ _SIMPLE_CRITICS = {c.name: c for c in (TrackingCritic, SpeedCritic, RotationCrit
 
 def _mppi(variant: str) -> Callable[[Mapping[str, Any]], MppiPlanner]:
     critics = MppiCritics(MPPI_VARIANTS[variant])
-    return lambda cfg: MppiPlanner(cfg, variant, critics)
+    # the forecasts conditioned on the plan (agents.reaction) are DRA-MPPI's; vanilla MPPI is the paper's baseline
+    return lambda cfg: MppiPlanner(cfg, variant, critics, reactive=variant == "dra_mppi")
 
 
 register_planner("dra_mppi", _mppi("dra_mppi"))
