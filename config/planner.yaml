@@ -136,8 +136,8 @@ agents:                         # How predictions enter the planner.
 
   reaction:                     # Forecasts conditioned on the robot's plan (agents.reaction, DRA-MPPI only).
     # dra_mppi: shift the forecast means beyond from_step by the pedestrians' expected reaction to the robot's nominal
-    # plan (dra_mppi_ros.planning.reaction); false: the forecasts as predicted (the paper). Measured, off: fewer
-    # circle-crossing timeouts, more collisions with pedestrians who do not react (docs/results/sweep.md, round 11)
+    # plan (dra_mppi_ros.planning.reaction); false: the forecasts as predicted (the paper). Measured, off: circle
+    # crossing 15, 160 runs, timeouts 15 -> 7 and collisions 5 -> 8 (docs/results/sweep.md, round 11)
     enabled: false
     gain: 1.0                   # g: the strength of every pedestrian's reaction (0: none); range >= 0
     strength: 2.0               # A [m/s^2]: the repulsion at contact, gain 1; range >= 0

@@ -152,8 +152,8 @@ REACTION_SCHEMA = Schema(
     {
         "enabled": Field("bool", False, "dra_mppi: shift the forecast means beyond from_step by the pedestrians' "
                          "expected reaction to the robot's nominal plan (dra_mppi_ros.planning.reaction); false: the "
-                         "forecasts as predicted (the paper). Measured, off: fewer circle-crossing timeouts, more "
-                         "collisions with pedestrians who do not react (docs/results/sweep.md, round 11)"),
+                         "forecasts as predicted (the paper). Measured, off: circle crossing 15, 160 runs, timeouts "
+                         "15 -> 7 and collisions 5 -> 8 (docs/results/sweep.md, round 11)"),
         "gain": Field("float", 1.0, "g: the strength of every pedestrian's reaction (0: none)", minimum=0.0),
         "strength": Field("float", 2.0, "A [m/s^2]: the repulsion at contact, gain 1", minimum=0.0),
         "range": Field("float", 2.0, "B [m]: the repulsion's decay length", minimum=1e-3),

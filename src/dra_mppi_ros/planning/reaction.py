@@ -22,8 +22,9 @@ around):
 - the covariances stay the predictor's (calibrated against the plain forecasts' errors, which include the
   reactions, so no narrower).
 
-Measured (docs/results/sweep.md, round 11): it removes some of the 15-human crossing's timeouts and adds
-collisions with pedestrians who do not react, as in the head-on and oblivious scenarios; a gain learnt per
+Measured (docs/results/sweep.md, round 11): over 160 runs of the 15-human crossing it halves the timeouts and
+adds collisions (15 -> 7, 5 -> 8), elsewhere it changes nothing but where the collisions fall, and pedestrians who
+ignore the robot collide a little more (oblivious 12: 4 -> 6 of 160); a gain learnt per
 pedestrian from its hindcast reactions was built, and did not tell reactive pedestrians from oblivious ones (the
 robot's own avoidance correlates with their deviations), so it was removed. Off by default; vanilla MPPI never
 uses it (the paper's baseline).
