@@ -38,17 +38,17 @@ def test_a_pedestrian_walking_at_the_robot_steps_aside_and_slows_a_far_one_does_
     robot = np.zeros((T, 2))  # the robot stands at the origin
     start = np.array([[3.0, 0.2], [30.0, 0.2]])
     velocity = np.array([[-1.3, 0.0], [-1.3, 0.0]])
-    out = deviations(start, velocity, np.full(2, 0.6), robot, DT, 2.0, 2.0, 0.35, 0.5, np.ones(2))
+    out = deviations(start, velocity, np.full(2, 0.6), robot, DT, 2.0, 2.0, 0.35, 0.5, 1.0)
     near, far = out[0], out[1]
     assert np.all(np.diff(near[:10, 1]) > 0.0)  # sidesteps towards its own side (y > 0), more and more
     assert near[9, 0] > 0.0                     # and falls behind its constant-velocity forecast (slows)
     assert np.abs(far).max() < 1e-4
     # a robot behind the pedestrian weighs lambda, so the same distance pushes less
     behind = deviations(np.array([[3.0, 0.2]]), np.array([[1.3, 0.0]]), np.full(1, 0.6), robot, DT, 2.0, 2.0,
-                        0.35, 0.5, np.ones(1))
+                        0.35, 0.5, 1.0)
     assert np.linalg.norm(behind[0, 3]) < np.linalg.norm(near[3])
     # gain 0: the plain forecast
-    assert not deviations(start, velocity, np.full(2, 0.6), robot, DT, 2.0, 2.0, 0.35, 0.5, np.zeros(2)).any()
+    assert not deviations(start, velocity, np.full(2, 0.6), robot, DT, 2.0, 2.0, 0.35, 0.5, 0.0).any()
 
 
 def test_offsets_keep_the_first_steps_and_are_bounded():

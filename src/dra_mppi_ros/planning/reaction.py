@@ -49,10 +49,10 @@ def agent_states(means: np.ndarray, weights: np.ndarray, dt: float) -> Tuple[np.
 
 
 def deviations(start: np.ndarray, velocity: np.ndarray, radii: np.ndarray, robot: np.ndarray, dt: float,
-               strength: float, decay: float, anisotropy: float, tau: float, gains: np.ndarray) -> np.ndarray:
+               strength: float, decay: float, anisotropy: float, tau: float, gain: float) -> np.ndarray:
     """The reaction offsets [N, S, 2] at steps 1..S of pedestrians at ``start`` [N, 2] walking at ``velocity``
-    [N, 2] (the forecast: ``start + velocity t dt``) to a robot at ``robot`` [S, 2], with gains [N]; ``radii``
-    [N] the collision distances (robot + pedestrian radius)."""
+    [N, 2] (the forecast: ``start + velocity t dt``) to a robot at ``robot`` [S, 2] (at the start of each step),
+    with ``gain``; ``radii`` [N] the collision distances (robot + pedestrian radius)."""
     n, steps = start.shape[0], robot.shape[0]
     offset, rate = np.zeros((n, 2)), np.zeros((n, 2))
     out = np.zeros((n, steps, 2))
@@ -65,7 +65,7 @@ def deviations(start: np.ndarray, velocity: np.ndarray, radii: np.ndarray, robot
         normal = away / distance[:, None]
         cos_phi = -np.sum(heading * normal, axis=1)  # 1: the robot straight ahead
         weight = np.where(speed > 1e-6, anisotropy + (1.0 - anisotropy) * 0.5 * (1.0 + cos_phi), 1.0)
-        push = (gains * strength * np.exp((radii - distance) / decay) * weight)[:, None] * normal
+        push = (gain * strength * np.exp((radii - distance) / decay) * weight)[:, None] * normal
         rate = rate + dt * (push - rate / tau)
         offset = offset + dt * rate
         out[:, t] = offset
@@ -87,9 +87,8 @@ class ReactionModel:
         c = self.config
         plan = np.asarray(plan_xy, dtype=float).reshape(-1, 2)
         robot = np.vstack((np.asarray(robot_xy, dtype=float).reshape(1, 2), plan[:-1]))  # at each step's start
-        gains = np.full(positions.shape[0], float(c["gain"]))
         out = deviations(positions, velocities, radii, robot, self.dt, c["strength"], c["range"], c["anisotropy"],
-                         c["relaxation_time"], gains)
+                         c["relaxation_time"], float(c["gain"]))
         size = np.linalg.norm(out, axis=-1, keepdims=True)
         out = out * np.minimum(1.0, float(c["max_offset"]) / np.maximum(size, 1e-12))
         out[:, :int(c["from_step"])] = 0.0
