@@ -148,8 +148,8 @@ class MppiPlanner(GuardedPlanner):
         """Whether the robot is stalled (``cost.stall_time``): its arc length ``s`` at ``now`` advanced less than
         ``stall_progress * v_ref * stall_time`` over the last ``stall_time`` seconds (False until it has been
         planning that long, and again after a clock that went back; never with ``risk_strict_steps`` null)."""
-        window = self.weights.get("stall_time")
-        if not window or self.weights.get("risk_strict_steps") is None:  # the paper form has no tail to relax
+        window = self.weights["stall_time"]
+        if not window or self.weights["risk_strict_steps"] is None:  # the paper form has no tail to relax
             return False
         if self._progress and now < self._progress[-1][0]:
             self._progress = []
@@ -214,7 +214,7 @@ class MppiPlanner(GuardedPlanner):
         if self.stalled:
             diag.reason += "; stalled (under %.0f %% of v_ref for %.1f s): risk beyond step %s x %.2f" % (
                 100.0 * self.weights["stall_progress"], self.weights["stall_time"],
-                self.weights.get("risk_strict_steps"), self.weights["stall_risk_factor"])
+                self.weights["risk_strict_steps"], self.weights["stall_risk_factor"])
         if not np.all(np.isfinite(command)):
             command = self.brake_command(state)
             diag.status, diag.reason = STATUS_ERROR, "non-finite plan: braking"

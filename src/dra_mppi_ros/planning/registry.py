@@ -117,8 +117,10 @@ _SIMPLE_CRITICS = {c.name: c for c in (TrackingCritic, SpeedCritic, RotationCrit
 
 def _mppi(variant: str) -> Callable[[Mapping[str, Any]], MppiPlanner]:
     critics = MppiCritics(MPPI_VARIANTS[variant])
-    # the forecasts conditioned on the plan (agents.reaction) are DRA-MPPI's; vanilla MPPI is the paper's baseline
-    return lambda cfg: MppiPlanner(cfg, variant, critics, reactive=variant == "dra_mppi")
+    # forecasts conditioned on the plan (agents.reaction) are for the risk-aware variants (those with the risk
+    # critic, as estimator_name_for decides); vanilla MPPI stays the paper's baseline
+    reactive = "risk" in MPPI_VARIANTS[variant]
+    return lambda cfg: MppiPlanner(cfg, variant, critics, reactive=reactive)
 
 
 register_planner("dra_mppi", _mppi("dra_mppi"))
