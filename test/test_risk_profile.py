@@ -19,7 +19,7 @@ def weights(**changes):
 
 def test_shipped_defaults_are_the_risk_budget():
     shipped = COST_SCHEMA.defaults()
-    assert (shipped["risk_strict_steps"], shipped["risk_discount"], shipped["risk_speed"]) == (5, 0.85, 200.0)
+    assert (shipped["risk_strict_steps"], shipped["risk_discount"], shipped["risk_speed"]) == (5, 0.85, 400.0)
     paper = weights()
     assert (paper["risk_strict_steps"], paper["risk_discount"], paper["risk_speed"]) == (None, 1.0, 0.0)
 
@@ -77,3 +77,32 @@ def test_risk_excess_prefers_the_least_likely_collision_when_boxed_in():
     assert torch.equal(risk_profile_cost(beyond, 0.05, weights(risk_strict_steps=5, risk_excess=1e4))[0],
                        risk_profile_cost(beyond, 0.05, weights(risk_strict_steps=5))[0])
     assert weights()["risk_excess"] == 0.0
+
+
+def test_speed_discount_moves_the_speed_weight_to_the_first_steps():
+    from dra_mppi_ros.planning.costs import speed_cost
+
+    assert COST_SCHEMA.defaults()["speed_discount"] == 0.85 and weights()["speed_discount"] == 1.0
+    steps = 20
+    flat = torch.full((1, steps), 1.5)
+    # a constant shortfall costs the same with any discount: the profile is normalised to T
+    for discount in (1.0, 0.85, 0.5):
+        assert torch.allclose(speed_cost(flat, 2.0, 2.0, discount), torch.tensor([2.0 * 0.5 * steps]))
+    # the same speeds in either order: waiting first and hurrying later costs more once discounted
+    ramp = torch.linspace(0.0, 2.0, steps)
+    wait_then_go, go_then_wait = ramp.unsqueeze(0), ramp.flip(0).unsqueeze(0)
+    assert torch.allclose(speed_cost(wait_then_go, 2.0, 2.0), speed_cost(go_then_wait, 2.0, 2.0))
+    assert float(speed_cost(wait_then_go, 2.0, 2.0, 0.85)) > 1.5 * float(speed_cost(go_then_wait, 2.0, 2.0, 0.85))
+    # discount 0: only the first step counts, with the whole weight
+    first_only = speed_cost(wait_then_go, 2.0, 2.0, 0.0)
+    assert torch.allclose(first_only, torch.tensor([2.0 * steps * 2.0]))
+
+
+def test_speed_discount_is_for_the_risk_aware_variant_only():
+    from dra_mppi_ros.planning.registry import make_planner
+
+    cfg = load_yaml(config_path("planner.yaml"))
+    dra = make_planner(dict(cfg, planner="dra_mppi", num_samples=32, device="cpu"))
+    vanilla = make_planner(dict(cfg, planner="vanilla_mppi", num_samples=32, device="cpu"))
+    speed = {p.name: next(c for c in p.critics if c.name == "speed") for p in (dra, vanilla)}
+    assert speed["dra_mppi"].discounted and not speed["vanilla_mppi"].discounted

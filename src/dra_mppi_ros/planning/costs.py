@@ -58,13 +58,21 @@ def along_path_speed(speed: torch.Tensor, heading: torch.Tensor, tx, ty) -> torc
     return speed * (torch.cos(heading) * tx + torch.sin(heading) * ty)
 
 
-def speed_cost(velocity: torch.Tensor, v_ref, weight: float) -> torch.Tensor:
-    """``C_speed`` = weight * sum_t |v_t - v_ref_t|; ``velocity`` [K, T], ``v_ref`` float or [K, T].
+def speed_cost(velocity: torch.Tensor, v_ref, weight: float, discount: float = 1.0) -> torch.Tensor:
+    """``C_speed`` = weight * sum_t c_t |v_t - v_ref_t|; ``velocity`` [K, T], ``v_ref`` float or [K, T].
+
+    ``c_t`` = 1 (``discount`` 1: the paper), else ``discount^(t-1)`` normalised so that the ``c_t`` sum to T: the
+    term's total weight is unchanged, its weight moves to the first steps (``cost.speed_discount``).
 
     The planner passes the speed along the path (:func:`along_path_speed`), so that turning round or
     driving across the path does not count as keeping the reference speed.
     """
-    return weight * (velocity - v_ref).abs().sum(dim=1)
+    error = (velocity - v_ref).abs()
+    if discount == 1.0:
+        return weight * error.sum(dim=1)
+    steps = velocity.shape[1]
+    profile = discount ** torch.arange(steps, dtype=velocity.dtype, device=velocity.device)
+    return (weight * steps / float(profile.sum())) * (error * profile).sum(dim=1)
 
 
 def rotation_cost(omega: torch.Tensor, weight: float) -> torch.Tensor:

@@ -13,7 +13,8 @@ walls, the agents, the risk threshold.
 The terms (paper eq. (cost); weights in ``config/planner.yaml`` ``cost``):
 
 - ``tracking``: progress shortfall against the arc length reached at ``v_ref`` + lateral deviation^2;
-- ``speed``: |speed along the path - v_ref| (v_ref capped near the goal);
+- ``speed``: |speed along the path - v_ref| (v_ref capped near the goal), its weight moved to the first steps
+  in the risk-aware variants (``cost.speed_discount``);
 - ``rotation``: |omega|;
 - ``overspeed``: speed above ``robot.v_max`` (samples may exceed it; quadratic by default, linear as the
   paper configuration; weight 0: no term);
@@ -113,13 +114,21 @@ class TrackingCritic(Critic):
 
 
 class SpeedCritic(Critic):
+    """``speed * sum_t c_t |v_t - v_ref_t|`` (:func:`speed_cost`); ``discounted``: ``c_t`` follows
+    ``cost.speed_discount`` (the risk-aware variants, whose risk is discounted: ``risk_discount``), else 1."""
+
     name = "speed"
+
+    def __init__(self, discounted: bool = False) -> None:
+        self.discounted = discounted
 
     def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
         w = ctx.weights
         s, _, tx, ty = ctx.projection(traj)
         v_ref = reference_speed(ctx.path.goal_s - s, w["v_ref"], w["goal_decel"])
-        return CriticResult(speed_cost(along_path_speed(traj.v[:, 1:], traj.psi[:, 1:], tx, ty), v_ref, w["speed"]))
+        discount = w["speed_discount"] if self.discounted else 1.0
+        return CriticResult(speed_cost(along_path_speed(traj.v[:, 1:], traj.psi[:, 1:], tx, ty), v_ref, w["speed"],
+                                       discount))
 
 
 class RotationCritic(Critic):

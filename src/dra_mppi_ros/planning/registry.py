@@ -106,13 +106,17 @@ class MppiCritics:
                 critic: Critic = RiskCritic(estimator, plan_estimator, method, plan_method)
             elif name == "proximity":
                 critic = ProximityCritic(cfg["agents"]["vanilla_prediction"])
+            elif name == "speed":
+                # the speed term's time profile follows the discounted risk (cost.speed_discount); vanilla MPPI,
+                # without the risk critic, stays the paper's baseline
+                critic = SpeedCritic(discounted="risk" in self.names)
             else:
                 critic = _SIMPLE_CRITICS[name]()
             critics.append(critic)
         return critics, method, plan_method
 
 
-_SIMPLE_CRITICS = {c.name: c for c in (TrackingCritic, SpeedCritic, RotationCritic, OverspeedCritic, WallsCritic)}
+_SIMPLE_CRITICS = {c.name: c for c in (TrackingCritic, RotationCritic, OverspeedCritic, WallsCritic)}
 
 
 def _mppi(variant: str) -> Callable[[Mapping[str, Any]], MppiPlanner]:
