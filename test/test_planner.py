@@ -123,11 +123,10 @@ def test_vanilla_avoids_static_pedestrian_by_distance():
 
 # ---------------------------------------------------------------------------------------------- MPPI mechanics
 def test_eta_stays_in_range_after_a_few_iterations():
-    # Default: up to 5 temperature updates per step -> in the band at every step after the first few (the
-    # robot accelerating from rest changes the costs' scale most: eta 17 at step 2, 10.3 at step 3, then in it).
+    # Default: up to 5 temperature updates per step -> in the band at every step after the first few.
     log = closed_loop(corridor_planner(), 15, pedestrians=[[8.0, 1.0]])
     etas = np.array([r.diagnostics.eta for r in log["results"]])
-    assert np.all((etas[4:] >= 5.0) & (etas[4:] <= 10.0)), etas
+    assert np.all((etas[3:] >= 5.0) & (etas[3:] <= 10.0)), etas
     # The paper's single update per step lags the changing costs but keeps eta near the band.
     log = closed_loop(corridor_planner(mppi={"beta_updates_per_step": 1}), 30, pedestrians=[[8.0, 1.0]])
     etas = np.array([r.diagnostics.eta for r in log["results"]])[5:]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from dra_mppi_ros.configuration import config_path, load_yaml
-from dra_mppi_ros.planning.config import COST_SCHEMA
+from dra_mppi_ros.planning.config import COST_SCHEMA, merge_config
 from dra_mppi_ros.planning.costs import risk_cost
 from dra_mppi_ros.planning.critics import risk_profile_cost
 
@@ -19,7 +19,7 @@ def weights(**changes):
 
 def test_shipped_defaults_are_the_risk_budget():
     shipped = COST_SCHEMA.defaults()
-    assert (shipped["risk_strict_steps"], shipped["risk_discount"], shipped["risk_speed"]) == (5, 0.85, 400.0)
+    assert (shipped["risk_strict_steps"], shipped["risk_discount"], shipped["risk_speed"]) == (5, 0.85, 200.0)
     paper = weights()
     assert (paper["risk_strict_steps"], paper["risk_discount"], paper["risk_speed"]) == (None, 1.0, 0.0)
 
@@ -82,7 +82,7 @@ def test_risk_excess_prefers_the_least_likely_collision_when_boxed_in():
 def test_speed_discount_moves_the_speed_weight_to_the_first_steps():
     from dra_mppi_ros.planning.costs import speed_cost
 
-    assert COST_SCHEMA.defaults()["speed_discount"] == 0.85 and weights()["speed_discount"] == 1.0
+    assert COST_SCHEMA.defaults()["speed_discount"] == 1.0 and weights()["speed_discount"] == 1.0  # off
     steps = 20
     flat = torch.full((1, steps), 1.5)
     # a constant shortfall costs the same with any discount: the profile is normalised to T
@@ -101,7 +101,7 @@ def test_speed_discount_moves_the_speed_weight_to_the_first_steps():
 def test_speed_discount_is_for_the_risk_aware_variant_only():
     from dra_mppi_ros.planning.registry import make_planner
 
-    cfg = load_yaml(config_path("planner.yaml"))
+    cfg = merge_config(load_yaml(config_path("planner.yaml")), {"cost": {"speed_discount": 0.85}})
     dra = make_planner(dict(cfg, planner="dra_mppi", num_samples=32, device="cpu"))
     vanilla = make_planner(dict(cfg, planner="vanilla_mppi", num_samples=32, device="cpu"))
     speed = {p.name: next(c for c in p.critics if c.name == "speed") for p in (dra, vanilla)}

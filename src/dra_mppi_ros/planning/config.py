@@ -75,11 +75,12 @@ COST_SCHEMA = Schema(
                          "docs/results/sweep.md)", minimum=0.0),
         "speed": Field("float", 2.0, "weight of |v - v_ref| per step [s/m]", minimum=0.0),
         "speed_discount": Field(
-            "float", 0.85, "the speed term of step t weighted by speed_discount^(t-1), normalised to the same total "
+            "float", 1.0, "the speed term of step t weighted by speed_discount^(t-1), normalised to the same total "
             "weight (1: every step alike, the paper; DRA-MPPI only: vanilla MPPI has no discounted risk). With the "
             "risk discounted (risk_discount) and the speed not, waiting now and hurrying later is cheap, and the "
-            "robot plans the same wait again at every step; 0.85 (= risk_discount): 0.2-2.2 s faster in every "
-            "scenario on tuning seeds 30560-30639 (docs/results/sweep.md, round 13)", minimum=0.0, maximum=1.0),
+            "robot plans the same wait again at every step. Measured, off: 0.85 with risk_speed 400 over a whole "
+            "campaign, 0.2-1.2 s faster but 23 collisions against 15 in 1400 runs (docs/results/sweep.md, round 13)",
+            minimum=0.0, maximum=1.0),
         "overspeed": Field("float", 1.0, "weight of the excess above robot.v_max per step (see overspeed_form); > 0 "
                            "makes v_max soft in the samples "
                            "(the plan itself is always clamped), 0 clamps the samples", minimum=0.0),
@@ -102,10 +103,9 @@ COST_SCHEMA = Schema(
                                 minimum=0.0),
         "risk_discount": Field("float", 0.85, "soft and tail risk of step t weighted by risk_discount^(t-1) (1: the "
                                "paper)", minimum=0.0, maximum=1.0),
-        "risk_speed": Field("float", 400.0, "weight of sum_t CP_t |v_t| over the strict steps [s/m]: slow where a "
-                            "collision is likely (0: the paper); head-on 12, seeds 1000-1019: 20/20 vs 19/20 at 200; "
-                            "400 with speed_discount 0.85: 549 / 560 against 547 / 560 (8 collisions against 9) on "
-                            "seeds 30600-30639 (docs/results/sweep.md, round 13)", minimum=0.0),
+        "risk_speed": Field("float", 200.0, "weight of sum_t CP_t |v_t| over the strict steps [s/m]: slow where a "
+                            "collision is likely (0: the paper); head-on 12, seeds 1000-1019: 20/20 vs 19/20 "
+                            "(docs/results/sweep.md)", minimum=0.0),
         "stall_time": Field("float", None, "s: the robot is stalled when its progress along the path over the last "
                             "stall_time seconds is below stall_progress x v_ref x stall_time; while stalled the soft "
                             "and tail risk beyond risk_strict_steps is scaled by stall_risk_factor (the strict steps "
