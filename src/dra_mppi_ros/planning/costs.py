@@ -71,8 +71,14 @@ def speed_cost(velocity: torch.Tensor, v_ref, weight: float, discount: float = 1
     if discount == 1.0:
         return weight * error.sum(dim=1)
     steps = velocity.shape[1]
-    profile = discount ** torch.arange(steps, dtype=velocity.dtype, device=velocity.device)
-    return (weight * steps / float(profile.sum())) * (error * profile).sum(dim=1)
+    total = sum(discount ** t for t in range(steps))  # on the host: no device sync
+    return (weight * steps / total) * (error * discount_profile(discount, velocity)).sum(dim=1)
+
+
+def discount_profile(gamma: float, like: torch.Tensor) -> torch.Tensor:
+    """``gamma^(t-1)`` for the steps t = 1..T of ``like`` [K, T] (its dtype and device): the weight of step t
+    in a discounted term (``cost.risk_discount``, ``cost.speed_discount``)."""
+    return gamma ** torch.arange(like.shape[1], dtype=like.dtype, device=like.device)
 
 
 def rotation_cost(omega: torch.Tensor, weight: float) -> torch.Tensor:

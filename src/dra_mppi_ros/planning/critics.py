@@ -39,6 +39,7 @@ from dra_mppi_ros.planning.costs import (
     Walls,
     along_path_speed,
     clearance_to_agents,
+    discount_profile,
     proximity_cost,
     reference_speed,
     risk_cost,
@@ -245,7 +246,7 @@ def risk_profile_cost(cp: torch.Tensor, threshold: float, w: Mapping[str, Any],
     if strict == steps and gamma == 1.0:
         cost = risk_cost(cp, threshold, w["risk_soft"], w["risk_hard"])
     else:
-        profile = gamma ** torch.arange(steps, dtype=cp.dtype, device=cp.device)
+        profile = discount_profile(gamma, cp)
         if tail_scale != 1.0 and strict < steps:
             profile = torch.cat([profile[:strict], profile[strict:] * tail_scale])
         over_f = over.to(cp.dtype)

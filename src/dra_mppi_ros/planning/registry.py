@@ -41,6 +41,13 @@ MPPI_VARIANTS: Dict[str, Tuple[str, ...]] = {
     "vanilla_mppi": ("tracking", "speed", "rotation", "overspeed", "walls", "proximity"),
 }
 
+def risk_aware(critic_names: Sequence[str]) -> bool:
+    """Whether an MPPI variant with these critics is risk-aware (it has the risk critic): it runs a risk estimator,
+    may condition its forecasts on its plan (``agents.reaction``) and discounts its speed term like its risk
+    (``cost.speed_discount``); vanilla MPPI, without it, stays the paper's baseline."""
+    return "risk" in critic_names
+
+
 #: ``name -> factory(config) -> Planner``.
 PLANNERS: Dict[str, Callable[[Mapping[str, Any]], Any]] = {}
 
@@ -109,7 +116,7 @@ class MppiCritics:
             elif name == "speed":
                 # the speed term's time profile follows the discounted risk (cost.speed_discount); vanilla MPPI,
                 # without the risk critic, stays the paper's baseline
-                critic = SpeedCritic(discounted="risk" in self.names)
+                critic = SpeedCritic(discounted=risk_aware(self.names))
             else:
                 critic = _SIMPLE_CRITICS[name]()
             critics.append(critic)
@@ -123,7 +130,7 @@ def _mppi(variant: str) -> Callable[[Mapping[str, Any]], MppiPlanner]:
     critics = MppiCritics(MPPI_VARIANTS[variant])
     # forecasts conditioned on the plan (agents.reaction) are for the risk-aware variants (those with the risk
     # critic, as estimator_name_for decides); vanilla MPPI stays the paper's baseline
-    reactive = "risk" in MPPI_VARIANTS[variant]
+    reactive = risk_aware(MPPI_VARIANTS[variant])
     return lambda cfg: MppiPlanner(cfg, variant, critics, reactive=reactive)
 
 
@@ -158,7 +165,7 @@ def estimator_name_for(config: Mapping[str, Any]) -> str:
     """The risk estimator a planner built from the validated ``config`` runs ("" when it runs none)."""
     if config["planner"] in PLANNER_ESTIMATORS:
         return PLANNER_ESTIMATORS[config["planner"]](config)
-    if "risk" not in MPPI_VARIANTS.get(config["planner"], ()):
+    if not risk_aware(MPPI_VARIANTS.get(config["planner"], ())):
         return ""
     return estimator_names(config)[0]
 
