@@ -32,6 +32,7 @@ uses it (the paper's baseline).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Mapping, Tuple
 
 import numpy as np
@@ -105,6 +106,4 @@ class ReactionModel:
         positions, velocities = agent_states(means, weights, self.dt)
         shift = self.offsets(positions, velocities, radii, robot_xy, plan_xy)
         shifted = agents.means + torch.as_tensor(shift[:, None], dtype=agents.means.dtype, device=agents.means.device)
-        return PlanningAgents(means=shifted, covariances=agents.covariances, weights=agents.weights,
-                              radii=agents.radii, ids=agents.ids, dropped=agents.dropped, ignored=agents.ignored,
-                              age=agents.age)
+        return dataclasses.replace(agents, means=shifted)

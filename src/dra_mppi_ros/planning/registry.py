@@ -41,6 +41,7 @@ MPPI_VARIANTS: Dict[str, Tuple[str, ...]] = {
     "vanilla_mppi": ("tracking", "speed", "rotation", "overspeed", "walls", "proximity"),
 }
 
+
 def risk_aware(critic_names: Sequence[str]) -> bool:
     """Whether an MPPI variant with these critics is risk-aware (it has the risk critic): it runs a risk estimator,
     may condition its forecasts on its plan (``agents.reaction``) and discounts its speed term like its risk
@@ -114,8 +115,6 @@ class MppiCritics:
             elif name == "proximity":
                 critic = ProximityCritic(cfg["agents"]["vanilla_prediction"])
             elif name == "speed":
-                # the speed term's time profile follows the discounted risk (cost.speed_discount); vanilla MPPI,
-                # without the risk critic, stays the paper's baseline
                 critic = SpeedCritic(discounted=risk_aware(self.names))
             else:
                 critic = _SIMPLE_CRITICS[name]()
@@ -128,8 +127,6 @@ _SIMPLE_CRITICS = {c.name: c for c in (TrackingCritic, RotationCritic, Overspeed
 
 def _mppi(variant: str) -> Callable[[Mapping[str, Any]], MppiPlanner]:
     critics = MppiCritics(MPPI_VARIANTS[variant])
-    # forecasts conditioned on the plan (agents.reaction) are for the risk-aware variants (those with the risk
-    # critic, as estimator_name_for decides); vanilla MPPI stays the paper's baseline
     reactive = risk_aware(MPPI_VARIANTS[variant])
     return lambda cfg: MppiPlanner(cfg, variant, critics, reactive=reactive)
 
