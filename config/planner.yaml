@@ -139,6 +139,11 @@ agents:                         # How predictions enter the planner.
   covariance_floor: 1.0e-06     # added to covariance diagonals for conditioning [m^2]; range >= 0
   # vanilla_mppi: agent positions used (mean: mixture mean; modes: every mode with weight > 0); one of: mean, modes
   vanilla_prediction: mean
+  # dra_mppi: the forecast covariances of the steps beyond this one held at this step's in the planner's risk (the means
+  # still move; the forecasts themselves, and what is recorded and scored, are unchanged): a plan is re-planned every
+  # step, so the spread of the far steps, which covers every path (the freezing robot problem), need not block it now
+  # (null: the forecasts as predicted, the paper); range >= 1
+  covariance_hold_step: null
 
   reaction:                     # Forecasts conditioned on the robot's plan (agents.reaction, DRA-MPPI only).
     # dra_mppi: shift the forecast means beyond from_step by the pedestrians' expected reaction to the robot's nominal

@@ -89,3 +89,4 @@ agents:
   relevance_margin: 3.0    # m beyond the robot's reach (v_max * T * dt) where agents are ignored
   covariance_floor: 1.0e-6 # m^2 added to covariance diagonals
   vanilla_prediction: mean # vanilla_mppi: mean (mixture mean) | modes (every mode with weight > 0)
+  covariance_hold_step: null # the planner's risk on the forecast covariances as predicted (the paper)

@@ -11,7 +11,7 @@ rollout within the horizon are ignored (counted).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -42,6 +42,14 @@ class PlanningAgents:
     @property
     def num_agents(self) -> int:
         return int(self.means.shape[0])
+
+
+def hold_covariances(agents: PlanningAgents, step: int) -> PlanningAgents:
+    """``agents`` with the covariances of the steps beyond ``step`` (1-based) set to step ``step``'s
+    (``agents.covariance_hold_step``); the means, weights and radii are kept."""
+    cov = agents.covariances.clone()
+    cov[:, :, step:] = cov[:, :, step - 1:step]
+    return replace(agents, covariances=cov)
 
 
 def empty_agents(horizon: int, device: torch.device, dtype: torch.dtype, dropped: int = 0, ignored: int = 0,

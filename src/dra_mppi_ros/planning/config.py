@@ -191,6 +191,12 @@ AGENTS_SCHEMA = Schema(
             "str", "mean", "vanilla_mppi: agent positions used (mean: mixture mean; modes: every mode with weight > 0)",
             choices=("mean", "modes"),
         ),
+        "covariance_hold_step": Field(
+            "int", None, "dra_mppi: the forecast covariances of the steps beyond this one held at this step's in the "
+            "planner's risk (the means still move; the forecasts themselves, and what is recorded and scored, are "
+            "unchanged): a plan is re-planned every step, so the spread of the far steps, which covers every path "
+            "(the freezing robot problem), need not block it now (null: the forecasts as predicted, the paper)",
+            nullable=True, minimum=1),
         "reaction": REACTION_SCHEMA,
     },
     doc="How predictions enter the planner.",

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from dra_mppi_ros.dynamics import UnicycleLimits, UnicycleModel
-from dra_mppi_ros.planning.agents import PlanningAgents, empty_agents
+from dra_mppi_ros.planning.agents import PlanningAgents, empty_agents, hold_covariances
 from dra_mppi_ros.planning.config import validate_planner_config
 from dra_mppi_ros.planning.costs import Walls
 from dra_mppi_ros.planning.critics import Critic, CriticContext, score
@@ -169,6 +169,9 @@ class MppiPlanner(GuardedPlanner):
             nominal, _ = self.model.rollout_components(state_t, self._warm.unsqueeze(0), self.dt)
             plan_xy = nominal.stacked()[0, 1:, :2].detach().cpu().numpy().astype(float)
             agents = self.reaction.condition(agents, state[:2], plan_xy)
+        hold = self.config["agents"]["covariance_hold_step"]
+        if self._reactive and hold is not None and hold < self.horizon and agents.num_agents:
+            agents = hold_covariances(agents, hold)
         ctx = CriticContext(self.path, start_s,
                             self.path.segment_window(state[:2], self._reach), self.weights, self.model.limits.v_max,
                             self.walls, agents, self.threshold, self.horizon, self.dt,
