@@ -1,5 +1,5 @@
 """agents.covariance_hold_step: the planner's risk holds the forecast covariances beyond a step at that step's;
-the means, the other steps and vanilla MPPI are unchanged, off by default."""
+the means, the other steps and vanilla MPPI are unchanged; shipped at 5, null in the paper configuration."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import numpy as np
 import torch
 from planner_scenes import DT, T, corridor_planner, cv_prediction
 
+from dra_mppi_ros.configuration import config_path, load_yaml
 from dra_mppi_ros.planning.agents import hold_covariances, prepare_agents
 from dra_mppi_ros.planning.config import PLANNER_SCHEMA
 from dra_mppi_ros.risk import joint_collision_probability
@@ -17,8 +18,9 @@ def agents():
     return prepare_agents(prediction, 0.0, DT, T, [0.0, 0.0], 0.3, 100.0, 0.0, torch.device("cpu"), torch.float64)
 
 
-def test_off_by_default():
-    assert PLANNER_SCHEMA.defaults()["agents"]["covariance_hold_step"] is None
+def test_shipped_on_and_off_in_the_paper_configuration():
+    assert PLANNER_SCHEMA.defaults()["agents"]["covariance_hold_step"] == 5  # shipped (round 16)
+    assert load_yaml(config_path("planner_paper.yaml"))["agents"]["covariance_hold_step"] is None  # the paper
 
 
 def test_the_steps_beyond_the_hold_take_its_covariance_and_nothing_else_changes():
@@ -62,7 +64,7 @@ def test_dra_mppi_plans_on_the_held_covariances():
 
 def test_vanilla_mppi_is_not_affected():
     kwargs = dict(planner="vanilla_mppi", seed=3)
-    off = corridor_planner(**kwargs)
+    off = corridor_planner(agents={"covariance_hold_step": None}, **kwargs)
     held = corridor_planner(agents={"covariance_hold_step": 5}, **kwargs)
     prediction = cv_prediction(0.0, *CROSSING)
     np.testing.assert_array_equal(off.plan(STATE, prediction, now=0.0).states,

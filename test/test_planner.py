@@ -278,11 +278,16 @@ def test_iterations_sample_around_the_previous_average_and_lower_the_cost():
     np.testing.assert_array_equal(centres[0].numpy(), np.zeros((T, 2)))  # the first: around the warm start
     assert float((centres[1] - centres[0]).abs().max()) > 1e-3 and float((centres[2] - centres[1]).abs().max()) > 1e-3
 
-    # Iterating refines: with few samples, the cheapest sample of the last iteration costs less than with one.
+    # Iterating refines: with few samples, the cheapest sample of the last iteration costs less than with one,
+    # from the same states (a closed loop would compare different states).
     def min_costs(iterations):
-        log = closed_loop(corridor_planner(num_samples=40, top_samples=10, mppi={"iterations": iterations}), 10,
-                          pedestrians=[[6.0, 0.3]], velocities=[[-0.5, 0.0]])
-        return np.array([r.diagnostics.min_cost for r in log["results"]])
+        costs = []
+        for x in np.linspace(0.0, 3.0, 10):
+            planner = corridor_planner(num_samples=40, top_samples=10, mppi={"iterations": iterations})
+            state = np.array([x, 0.1 * x, 0.0, 1.0, 0.0])
+            result = planner.plan(state, cv_prediction(0.0, [[6.0, 0.3]], [[-0.5, 0.0]]), 0.0)
+            costs.append(result.diagnostics.min_cost)
+        return np.array(costs)
 
     one, three = min_costs(1), min_costs(3)
     assert np.mean(three) < np.mean(one), (one, three)
