@@ -87,10 +87,7 @@ cost:
   # one of: linear, quadratic
   overspeed_form: quadratic
   rotation: 0.5                 # weight of |omega| per step [s/rad]; range >= 0
-  # weight of the collision probability per step (omega_soft; 400 with agents.covariance_hold_step 5: the far steps'
-  # risk narrower, the near steps' weighed more; 200 before; tuning seeds 30680-30719, docs/results/sweep.md, round 16);
-  # range >= 0
-  risk_soft: 400.0
+  risk_soft: 200.0              # weight of the collision probability per step (omega_soft); range >= 0
   risk_hard: 1000.0             # cost per step with CP above the threshold (omega_hard); range >= 0
   # the CP threshold is a constraint (risk_hard, violation flag) over the first this many steps only (5: 1 s); later
   # steps pay risk_tail_hard (null: every step, the paper). A risk budget over the horizon: circle crossing 15, seeds
@@ -144,10 +141,11 @@ agents:                         # How predictions enter the planner.
   vanilla_prediction: mean
   # dra_mppi: the forecast covariances of the steps beyond this one held at this step's in the planner's risk (the means
   # still move; the forecasts themselves, and what is recorded and scored, are unchanged): a plan is re-planned every
-  # step, so the spread of the far steps, which covers every path (the freezing robot problem), need not block it now (5
-  # = cost.risk_strict_steps: the constraint's steps keep their spread; with risk_soft 400; null: the forecasts as
-  # predicted, the paper); range >= 1
-  covariance_hold_step: 5
+  # step, so the spread of the far steps, which covers every path (the freezing robot problem), need not block it now
+  # (null: the forecasts as predicted, the paper). Measured, off: 5 with cost.risk_soft 400 over a whole campaign,
+  # 0.1-1.0 s faster in 11 of 14 scenarios and 5 timeouts against 7, the same 1379 successes in 1400 runs, 16 collisions
+  # against 15, 48 targets against 50 (docs/results/sweep.md, rounds 15-16); range >= 1
+  covariance_hold_step: null
 
   reaction:                     # Forecasts conditioned on the robot's plan (agents.reaction, DRA-MPPI only).
     # dra_mppi: shift the forecast means beyond from_step by the pedestrians' expected reaction to the robot's nominal

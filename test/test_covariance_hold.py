@@ -1,5 +1,5 @@
 """agents.covariance_hold_step: the planner's risk holds the forecast covariances beyond a step at that step's;
-the means, the other steps and vanilla MPPI are unchanged; shipped at 5, null in the paper configuration."""
+the means, the other steps and vanilla MPPI are unchanged; off by default and in the paper configuration."""
 
 from __future__ import annotations
 
@@ -18,8 +18,8 @@ def agents():
     return prepare_agents(prediction, 0.0, DT, T, [0.0, 0.0], 0.3, 100.0, 0.0, torch.device("cpu"), torch.float64)
 
 
-def test_shipped_on_and_off_in_the_paper_configuration():
-    assert PLANNER_SCHEMA.defaults()["agents"]["covariance_hold_step"] == 5  # shipped (round 16)
+def test_off_by_default_and_in_the_paper_configuration():
+    assert PLANNER_SCHEMA.defaults()["agents"]["covariance_hold_step"] is None  # measured, off (rounds 15-16)
     assert load_yaml(config_path("planner_paper.yaml"))["agents"]["covariance_hold_step"] is None  # the paper
 
 

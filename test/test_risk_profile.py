@@ -20,7 +20,7 @@ def weights(**changes):
 def test_shipped_defaults_are_the_risk_budget():
     shipped = COST_SCHEMA.defaults()
     assert (shipped["risk_strict_steps"], shipped["risk_discount"], shipped["risk_speed"], shipped["risk_soft"]) == (
-        5, 0.85, 200.0, 400.0)
+        5, 0.85, 200.0, 200.0)
     paper = weights()
     assert (paper["risk_strict_steps"], paper["risk_discount"], paper["risk_speed"]) == (None, 1.0, 0.0)
 

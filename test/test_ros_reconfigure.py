@@ -25,7 +25,7 @@ def planner():
 def test_retune_applies_valid_values_and_rejects_invalid_ones_changing_nothing(planner):
     from dra_mppi_ros.configuration import ConfigError
 
-    assert planner.live_values() == {"risk_threshold": 0.05, "risk_soft": 400.0, "risk_hard": 1000.0,
+    assert planner.live_values() == {"risk_threshold": 0.05, "risk_soft": 200.0, "risk_hard": 1000.0,
                                      "v_ref": 2.0, "estimator": "exact"}
     values = planner.retune({"risk_threshold": 0.1, "v_ref": 1.5, "estimator": "grid"})
     assert values["risk_threshold"] == planner.threshold == 0.1 and planner.weights["v_ref"] == 1.5

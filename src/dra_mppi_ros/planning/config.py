@@ -89,9 +89,7 @@ COST_SCHEMA = Schema(
                                 "(overspeed * e: the paper configuration's; pulls the cruise below v_max)",
                                 choices=("linear", "quadratic")),
         "rotation": Field("float", 0.5, "weight of |omega| per step [s/rad]", minimum=0.0),
-        "risk_soft": Field("float", 400.0, "weight of the collision probability per step (omega_soft; 400 with "
-                           "agents.covariance_hold_step 5: the far steps' risk narrower, the near steps' weighed more; "
-                           "200 before; tuning seeds 30680-30719, docs/results/sweep.md, round 16)", minimum=0.0),
+        "risk_soft": Field("float", 200.0, "weight of the collision probability per step (omega_soft)", minimum=0.0),
         "risk_hard": Field("float", 1000.0, "cost per step with CP above the threshold (omega_hard)", minimum=0.0),
         "risk_strict_steps": Field("int", 5, "the CP threshold is a constraint (risk_hard, violation flag) over the "
                                    "first this many steps only (5: 1 s); later steps pay risk_tail_hard (null: every "
@@ -194,11 +192,13 @@ AGENTS_SCHEMA = Schema(
             choices=("mean", "modes"),
         ),
         "covariance_hold_step": Field(
-            "int", 5, "dra_mppi: the forecast covariances of the steps beyond this one held at this step's in the "
+            "int", None, "dra_mppi: the forecast covariances of the steps beyond this one held at this step's in the "
             "planner's risk (the means still move; the forecasts themselves, and what is recorded and scored, are "
             "unchanged): a plan is re-planned every step, so the spread of the far steps, which covers every path "
-            "(the freezing robot problem), need not block it now (5 = cost.risk_strict_steps: the constraint's steps "
-            "keep their spread; with risk_soft 400; null: the forecasts as predicted, the paper)",
+            "(the freezing robot problem), need not block it now (null: the forecasts as predicted, the paper). "
+            "Measured, off: 5 with cost.risk_soft 400 over a whole campaign, 0.1-1.0 s faster in 11 of 14 scenarios "
+            "and 5 timeouts against 7, the same 1379 successes in 1400 runs, 16 collisions against 15, 48 targets "
+            "against 50 (docs/results/sweep.md, rounds 15-16)",
             nullable=True, minimum=1),
         "reaction": REACTION_SCHEMA,
     },
