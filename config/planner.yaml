@@ -139,12 +139,13 @@ agents:                         # How predictions enter the planner.
   covariance_floor: 1.0e-06     # added to covariance diagonals for conditioning [m^2]; range >= 0
   # vanilla_mppi: agent positions used (mean: mixture mean; modes: every mode with weight > 0); one of: mean, modes
   vanilla_prediction: mean
-  # dra_mppi: the forecast covariances of the steps beyond this one held at this step's in the planner's risk (the means
-  # still move; the forecasts themselves, and what is recorded and scored, are unchanged): a plan is re-planned every
-  # step, so the spread of the far steps, which covers every path (the freezing robot problem), need not block it now
-  # (null: the forecasts as predicted, the paper). Measured, off: 5 with cost.risk_soft 400 over a whole campaign,
-  # 0.1-1.0 s faster in 11 of 14 scenarios and 5 timeouts against 7, the same 1379 successes in 1400 runs, 16 collisions
-  # against 15, 48 targets against 50 (docs/results/sweep.md, rounds 15-16); range >= 1
+  # dra_mppi: the forecast covariances of the steps beyond this one held at this step's in the planner's risk, and so in
+  # its plan's reported CP (the means still move; the forecasts, the recorded predictions and the scorer's CP are
+  # unchanged): a plan is re-planned every step, so the spread of the far steps, which covers every path (the freezing
+  # robot problem), need not block it now (null: the forecasts as predicted, the paper). Measured, off: 5 with
+  # cost.risk_soft 400 over a whole campaign, 0.1-1.0 s faster in 11 of 14 scenarios and 5 timeouts against 7, the same
+  # 1379 successes in 1400 runs, 16 collisions against 15, 48 targets against 50 (docs/results/sweep.md, rounds 15-16);
+  # range >= 1
   covariance_hold_step: null
 
   reaction:                     # Forecasts conditioned on the robot's plan (agents.reaction, DRA-MPPI only).

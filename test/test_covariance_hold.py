@@ -34,6 +34,7 @@ def test_the_steps_beyond_the_hold_take_its_covariance_and_nothing_else_changes(
     np.testing.assert_array_equal(held.means.numpy(), before.means.numpy())
     np.testing.assert_array_equal(held.ids, before.ids)
     np.testing.assert_array_equal(before.covariances.numpy(), cov0)  # the input is not modified
+    assert hold_covariances(before, T) is before  # no step beyond the horizon's last: nothing to hold
 
 
 CROSSING = ([[6.5, -3.0]], [[0.0, 0.9]])  # a pedestrian crossing the path 6-7 m ahead: the far steps only

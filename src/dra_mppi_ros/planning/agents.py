@@ -46,7 +46,10 @@ class PlanningAgents:
 
 def hold_covariances(agents: PlanningAgents, step: int) -> PlanningAgents:
     """``agents`` with the covariances of the steps beyond ``step`` (1-based) set to step ``step``'s
-    (``agents.covariance_hold_step``); the means, weights and radii are kept."""
+    (``agents.covariance_hold_step``); the means, weights and radii are kept. ``agents`` itself when no step lies
+    beyond ``step`` or there are no agents."""
+    if step >= agents.covariances.shape[2] or not agents.num_agents:
+        return agents
     cov = agents.covariances.clone()
     cov[:, :, step:] = cov[:, :, step - 1:step]
     return replace(agents, covariances=cov)

@@ -170,7 +170,7 @@ class MppiPlanner(GuardedPlanner):
             plan_xy = nominal.stacked()[0, 1:, :2].detach().cpu().numpy().astype(float)
             agents = self.reaction.condition(agents, state[:2], plan_xy)
         hold = self.config["agents"]["covariance_hold_step"]
-        if self._reactive and hold is not None and hold < self.horizon and agents.num_agents:
+        if self._reactive and hold is not None:
             agents = hold_covariances(agents, hold)
         ctx = CriticContext(self.path, start_s,
                             self.path.segment_window(state[:2], self._reach), self.weights, self.model.limits.v_max,
