@@ -46,8 +46,9 @@ CriticFactory = Callable[..., Tuple[List[Critic], str, str]]
 class MppiPlanner(GuardedPlanner):
     """MPPI over ``critics`` (see the module docstring); ``name`` is the variant's registry name."""
 
-    def __init__(self, config: Mapping[str, Any], name: str, critics: CriticFactory, reactive: bool = False) -> None:
-        """``reactive``: the variant may condition its forecasts on its plan (``agents.reaction``)."""
+    def __init__(self, config: Mapping[str, Any], name: str, critics: CriticFactory, risk_aware: bool = False) -> None:
+        """``risk_aware`` (``registry.risk_aware``): the variant may condition its forecasts on its plan
+        (``agents.reaction``) and hold their covariances in its risk (``agents.covariance_hold_step``)."""
         cfg = validate_planner_config(config)
         self.config, self.name = cfg, name
         if cfg["threads"] is not None:
@@ -71,9 +72,11 @@ class MppiPlanner(GuardedPlanner):
             increase=m["beta_increase"], beta_min=m["beta_min"], beta_max=m["beta_max"],
             updates_per_step=m["beta_updates_per_step"])
         self._make_critics = critics
-        self._reactive = reactive
+        self._risk_aware = risk_aware
         #: Forecasts conditioned on the nominal plan (``agents.reaction``; None: off, or a variant without it).
         self.reaction: Optional[ReactionModel] = None
+        #: The step beyond which the risk holds the forecast covariances (``agents.covariance_hold_step``; None: off).
+        self._hold: Optional[int] = None
         self._apply_live(cfg)
         # Samples may exceed v_max (paying ``overspeed``): a hard clamp would make every sample that tries
         # to speed up cheap (its excursion is cut off) and bias the weighted average above v_ref.
@@ -100,7 +103,8 @@ class MppiPlanner(GuardedPlanner):
         self.plan_critics = [c.for_plan() for c in self.critics if c.safety]
         self.config, self.threshold, self.weights = cfg, cfg["risk_threshold"], cfg["cost"]
         reaction = cfg["agents"]["reaction"]
-        self.reaction = ReactionModel(reaction, self.dt) if self._reactive and reaction["enabled"] else None
+        self.reaction = ReactionModel(reaction, self.dt) if self._risk_aware and reaction["enabled"] else None
+        self._hold = cfg["agents"]["covariance_hold_step"] if self._risk_aware else None
 
     def set_boundary(self, y_min: Optional[float] = None, y_max: Optional[float] = None,
                      segments: Sequence[Sequence[float]] = (), margin: Optional[float] = None) -> None:
@@ -169,9 +173,8 @@ class MppiPlanner(GuardedPlanner):
             nominal, _ = self.model.rollout_components(state_t, self._warm.unsqueeze(0), self.dt)
             plan_xy = nominal.stacked()[0, 1:, :2].detach().cpu().numpy().astype(float)
             agents = self.reaction.condition(agents, state[:2], plan_xy)
-        hold = self.config["agents"]["covariance_hold_step"]
-        if self._reactive and hold is not None:
-            agents = hold_covariances(agents, hold)
+        if self._hold is not None:
+            agents = hold_covariances(agents, self._hold)
         ctx = CriticContext(self.path, start_s,
                             self.path.segment_window(state[:2], self._reach), self.weights, self.model.limits.v_max,
                             self.walls, agents, self.threshold, self.horizon, self.dt,

@@ -44,8 +44,9 @@ MPPI_VARIANTS: Dict[str, Tuple[str, ...]] = {
 
 def risk_aware(critic_names: Sequence[str]) -> bool:
     """Whether an MPPI variant with these critics is risk-aware (it has the risk critic): it runs a risk estimator,
-    may condition its forecasts on its plan (``agents.reaction``) and discounts its speed term like its risk
-    (``cost.speed_discount``); vanilla MPPI, without it, stays the paper's baseline."""
+    may condition its forecasts on its plan (``agents.reaction``), hold their covariances in its risk
+    (``agents.covariance_hold_step``) and discounts its speed term like its risk (``cost.speed_discount``); vanilla
+    MPPI, without it, stays the paper's baseline."""
     return "risk" in critic_names
 
 
@@ -127,8 +128,8 @@ _SIMPLE_CRITICS = {c.name: c for c in (TrackingCritic, RotationCritic, Overspeed
 
 def _mppi(variant: str) -> Callable[[Mapping[str, Any]], MppiPlanner]:
     critics = MppiCritics(MPPI_VARIANTS[variant])
-    reactive = risk_aware(MPPI_VARIANTS[variant])
-    return lambda cfg: MppiPlanner(cfg, variant, critics, reactive=reactive)
+    aware = risk_aware(MPPI_VARIANTS[variant])
+    return lambda cfg: MppiPlanner(cfg, variant, critics, risk_aware=aware)
 
 
 register_planner("dra_mppi", _mppi("dra_mppi"))
