@@ -73,6 +73,12 @@ cost:
   # before; tuning seeds 30000-30039, docs/results/sweep.md); range >= 0
   lateral: 0.3
   speed: 2.0                    # weight of |v - v_ref| per step [s/m]; range >= 0
+  # the speed [m/s] at which the speed weight is stated: DRA-MPPI scales the speed term by speed_reference / v_ref, so
+  # that standing still costs the same fraction of the reference speed at any v_ref (a robot at v_ref 1 m/s would
+  # otherwise pay half as much for waiting, against the same risk). The default 2 = the corridor's v_ref, where the
+  # factor is 1 (null: unscaled, the paper; vanilla MPPI: always unscaled). Circle crossing 15, tuning seeds
+  # 30720-30819: 100/100 against 84/100 (7 collisions, 9 timeouts) (docs/results/sweep.md, round 17); range >= 0.001
+  speed_reference: 2.0
   # the speed term of step t weighted by speed_discount^(t-1), normalised to the same total weight (1: every step alike,
   # the paper; DRA-MPPI only: vanilla MPPI has no discounted risk). With the risk discounted (risk_discount) and the
   # speed not, waiting now and hurrying later is cheap, and the robot plans the same wait again at every step. Measured,

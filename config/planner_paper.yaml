@@ -64,6 +64,7 @@ cost:
   risk_discount: 1.0       # soft/tail risk of step t weighted by gamma^(t-1) (1: the paper)
   risk_speed: 0.0          # per (CP x m/s) per strict step: slow where a collision is likely (0: the paper)
   speed_discount: 1.0      # speed term of step t weighted by gamma^(t-1), normalised (1: the paper)
+  speed_reference: null    # the speed weight unscaled by v_ref (the paper)
   wall_hard: 1000.0        # per step inside the wall margin
   wall_soft: 500.0         # per metre inside the wall margin, per step
   goal_decel: 1.0          # v_ref capped at sqrt(2 * goal_decel * remaining) near the goal, m/s^2

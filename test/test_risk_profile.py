@@ -106,4 +106,48 @@ def test_speed_discount_is_for_the_risk_aware_variant_only():
     dra = make_planner(dict(cfg, planner="dra_mppi", num_samples=32, device="cpu"))
     vanilla = make_planner(dict(cfg, planner="vanilla_mppi", num_samples=32, device="cpu"))
     speed = {p.name: next(c for c in p.critics if c.name == "speed") for p in (dra, vanilla)}
-    assert speed["dra_mppi"].discounted and not speed["vanilla_mppi"].discounted
+    assert speed["dra_mppi"].risk_aware and not speed["vanilla_mppi"].risk_aware
+
+
+def _speed_costs(v_ref, speeds, speed_reference):
+    """The speed critic's cost of DRA-MPPI and of vanilla MPPI on straight rollouts at ``speeds`` (one per
+    rollout, constant over T = 10 steps) along a 100 m path, at ``v_ref``."""
+    from dra_mppi_ros.dynamics import Trajectories
+    from dra_mppi_ros.planning.critics import CriticContext
+    from dra_mppi_ros.planning.reference import ReferencePath
+    from dra_mppi_ros.planning.registry import make_planner
+
+    cfg = merge_config(load_yaml(config_path("planner.yaml")),
+                       {"cost": {"v_ref": v_ref, "speed_reference": speed_reference}})
+    steps, dt = 10, 0.2
+    v = torch.tensor(speeds, dtype=torch.float32).unsqueeze(1).repeat(1, steps + 1)
+    x = torch.cumsum(torch.cat([torch.zeros(len(speeds), 1), v[:, 1:] * dt], dim=1), dim=1)
+    traj = Trajectories(x, torch.zeros_like(x), torch.zeros_like(x), v, torch.zeros_like(x))
+    out = {}
+    for name in ("dra_mppi", "vanilla_mppi"):
+        planner = make_planner(dict(cfg, planner=name, num_samples=32, device="cpu"))
+        critic = next(c for c in planner.critics if c.name == "speed")
+        ctx = CriticContext(ReferencePath([[0.0, 0.0], [100.0, 0.0]]), 0.0, None, planner.weights, 2.5, None,
+                            None, 0.05, steps, dt)
+        out[name] = critic(traj, ctx).cost
+    return out
+
+
+def test_speed_reference_prices_waiting_as_a_fraction_of_v_ref():
+    from dra_mppi_ros.planning.costs import speed_scale
+
+    assert COST_SCHEMA.defaults()["speed_reference"] == 2.0 and weights()["speed_reference"] is None
+    assert speed_scale({"speed_reference": 2.0, "v_ref": 1.0}) == 2.0
+    assert speed_scale({"speed_reference": None, "v_ref": 1.0}) == 1.0
+    assert speed_scale({"speed_reference": 2.0, "v_ref": 0.0}) == 1.0  # no reference speed: nothing to scale by
+    stand_and_half = [0.0, 0.5]  # standing still, and half the reference speed (at v_ref 1)
+    slow = _speed_costs(1.0, stand_and_half, 2.0)
+    fast = _speed_costs(2.0, [0.0, 1.0], 2.0)  # the same fractions of v_ref 2
+    # DRA-MPPI: standing still (or at half of v_ref) costs the same at v_ref 1 as at v_ref 2
+    assert torch.allclose(slow["dra_mppi"], fast["dra_mppi"])
+    assert torch.allclose(fast["dra_mppi"], torch.tensor([2.0 * 2.0 * 10, 2.0 * 1.0 * 10]))
+    # unscaled (null; vanilla MPPI always): at v_ref 1 standing still costs half as much
+    unscaled = _speed_costs(1.0, stand_and_half, None)
+    assert torch.allclose(unscaled["dra_mppi"], 0.5 * fast["dra_mppi"])
+    assert torch.allclose(slow["vanilla_mppi"], unscaled["dra_mppi"])
+    assert torch.allclose(fast["vanilla_mppi"], fast["dra_mppi"])  # at v_ref 2 = speed_reference: no change

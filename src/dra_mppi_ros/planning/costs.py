@@ -7,7 +7,7 @@ Every function returns a ``[K]`` tensor; inputs are torch tensors on one device.
 
 from __future__ import annotations
 
-from typing import Optional, Sequence, Union
+from typing import Any, Mapping, Optional, Sequence, Union
 
 import torch
 
@@ -73,6 +73,21 @@ def speed_cost(velocity: torch.Tensor, v_ref, weight: float, discount: float = 1
     steps = velocity.shape[1]
     total = sum(discount ** t for t in range(steps))  # on the host: no device sync
     return (weight * steps / total) * (error * discount_profile(discount, velocity)).sum(dim=1)
+
+
+def speed_scale(weights: Mapping[str, Any]) -> float:
+    """The factor on the speed term's weight: ``speed_reference / v_ref`` (1 where ``cost.speed_reference`` is
+    null or ``v_ref`` is 0).
+
+    The speed term costs ``|v - v_ref|`` per step, so a robot standing still pays ``v_ref`` per step: at
+    v_ref = 1 m/s half what it pays at 2 m/s, while the risk it avoids by waiting costs the same. Stated at a
+    reference speed, the weight prices a lost fraction of v_ref alike at any v_ref (the open-space scenarios
+    run at 1 m/s; the corridor at 2, where the factor is 1 with the default 2).
+    """
+    reference, v_ref = weights["speed_reference"], weights["v_ref"]
+    if reference is None or v_ref <= 0.0:
+        return 1.0
+    return float(reference) / float(v_ref)
 
 
 def discount_profile(gamma: float, like: torch.Tensor) -> torch.Tensor:

@@ -13,8 +13,9 @@ walls, the agents, the risk threshold.
 The terms (paper eq. (cost); weights in ``config/planner.yaml`` ``cost``):
 
 - ``tracking``: progress shortfall against the arc length reached at ``v_ref`` + lateral deviation^2;
-- ``speed``: |speed along the path - v_ref| (v_ref capped near the goal), its weight moved to the first steps
-  in the risk-aware variants (``cost.speed_discount``);
+- ``speed``: |speed along the path - v_ref| (v_ref capped near the goal); in the risk-aware variants its weight
+  is stated at the speed ``cost.speed_reference`` (scaled by it / v_ref) and may move to the first steps
+  (``cost.speed_discount``);
 - ``rotation``: |omega|;
 - ``overspeed``: speed above ``robot.v_max`` (samples may exceed it; quadratic by default, linear as the
   paper configuration; weight 0: no term);
@@ -45,6 +46,7 @@ from dra_mppi_ros.planning.costs import (
     risk_cost,
     rotation_cost,
     speed_cost,
+    speed_scale,
     wall_cost,
 )
 from dra_mppi_ros.planning.reference import ReferencePath
@@ -115,20 +117,22 @@ class TrackingCritic(Critic):
 
 
 class SpeedCritic(Critic):
-    """``speed * sum_t c_t |v_t - v_ref_t|`` (:func:`speed_cost`); ``discounted``: ``c_t`` follows
-    ``cost.speed_discount`` (the risk-aware variants, whose risk is discounted: ``risk_discount``), else 1."""
+    """``speed * scale * sum_t c_t |v_t - v_ref_t|`` (:func:`speed_cost`). ``risk_aware`` (the variants with the
+    risk critic, whose risk is discounted and does not depend on v_ref): ``c_t`` follows ``cost.speed_discount``
+    and ``scale`` is :func:`speed_scale` (``cost.speed_reference / v_ref``); else ``c_t`` = 1 and ``scale`` = 1."""
 
     name = "speed"
 
-    def __init__(self, discounted: bool = False) -> None:
-        self.discounted = discounted
+    def __init__(self, risk_aware: bool = False) -> None:
+        self.risk_aware = risk_aware
 
     def __call__(self, traj: Trajectories, ctx: CriticContext) -> CriticResult:
         w = ctx.weights
         s, _, tx, ty = ctx.projection(traj)
         v_ref = reference_speed(ctx.path.goal_s - s, w["v_ref"], w["goal_decel"])
-        discount = w["speed_discount"] if self.discounted else 1.0
-        return CriticResult(speed_cost(along_path_speed(traj.v[:, 1:], traj.psi[:, 1:], tx, ty), v_ref, w["speed"],
+        discount = w["speed_discount"] if self.risk_aware else 1.0
+        weight = w["speed"] * speed_scale(w) if self.risk_aware else w["speed"]
+        return CriticResult(speed_cost(along_path_speed(traj.v[:, 1:], traj.psi[:, 1:], tx, ty), v_ref, weight,
                                        discount))
 
 

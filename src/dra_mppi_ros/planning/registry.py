@@ -45,8 +45,8 @@ MPPI_VARIANTS: Dict[str, Tuple[str, ...]] = {
 def risk_aware(critic_names: Sequence[str]) -> bool:
     """Whether an MPPI variant with these critics is risk-aware (it has the risk critic): it runs a risk estimator,
     may condition its forecasts on its plan (``agents.reaction``), hold their covariances in its risk
-    (``agents.covariance_hold_step``) and discounts its speed term like its risk (``cost.speed_discount``); vanilla
-    MPPI, without it, stays the paper's baseline."""
+    (``agents.covariance_hold_step``), discounts its speed term like its risk (``cost.speed_discount``) and states
+    that term's weight at ``cost.speed_reference``; vanilla MPPI, without it, stays the paper's baseline."""
     return "risk" in critic_names
 
 
@@ -116,7 +116,7 @@ class MppiCritics:
             elif name == "proximity":
                 critic = ProximityCritic(cfg["agents"]["vanilla_prediction"])
             elif name == "speed":
-                critic = SpeedCritic(discounted=risk_aware(self.names))
+                critic = SpeedCritic(risk_aware=risk_aware(self.names))
             else:
                 critic = _SIMPLE_CRITICS[name]()
             critics.append(critic)
