@@ -79,8 +79,9 @@ COST_SCHEMA = Schema(
             "speed_reference / v_ref, so that standing still costs the same fraction of the reference speed at any "
             "v_ref (a robot at v_ref 1 m/s would otherwise pay half as much for waiting, against the same risk). "
             "The default 2 = the corridor's v_ref, where the factor is 1 (null: unscaled, the paper; vanilla MPPI: "
-            "always unscaled). Circle crossing 15, tuning seeds 30720-30819: 100/100 against 84/100 (7 collisions, "
-            "9 timeouts) (docs/results/sweep.md, round 17)", nullable=True, minimum=0.001),
+            "always unscaled). Open space, tuning seeds 30720-30919: 591/600 against 558/600, 0 timeouts against 26; "
+            "held-out campaign: circle crossing 15 95 of 100 against 91, 2 timeouts against 7 (docs/results/sweep.md, "
+            "round 17)", nullable=True, minimum=0.001),
         "speed_discount": Field(
             "float", 1.0, "the speed term of step t weighted by speed_discount^(t-1), normalised to the same total "
             "weight (1: every step alike, the paper; DRA-MPPI only: vanilla MPPI has no discounted risk). With the "
