@@ -130,8 +130,10 @@ class SpeedCritic(Critic):
         w = ctx.weights
         s, _, tx, ty = ctx.projection(traj)
         v_ref = reference_speed(ctx.path.goal_s - s, w["v_ref"], w["goal_decel"])
-        discount = w["speed_discount"] if self.risk_aware else 1.0
-        weight = w["speed"] * speed_scale(w) if self.risk_aware else w["speed"]
+        if self.risk_aware:
+            weight, discount = w["speed"] * speed_scale(w), w["speed_discount"]
+        else:
+            weight, discount = w["speed"], 1.0
         return CriticResult(speed_cost(along_path_speed(traj.v[:, 1:], traj.psi[:, 1:], tx, ty), v_ref, weight,
                                        discount))
 
