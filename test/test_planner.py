@@ -1,4 +1,4 @@
-"""Planner behaviour in closed loop (K=2000 as shipped, T=20, the unicycle itself as the plant at 20 Hz).
+"""Planner behaviour in closed loop (K=1000 as shipped, T=20, the unicycle itself as the plant at 20 Hz).
 
 Pedestrians are predicted with constant velocity and the paper's noise model
 (Sigma_t = (0.05^2 + t (0.3 dt)^2) I); the corridor is y in [-3, 3], the reference its centreline.
@@ -49,10 +49,10 @@ def one_thread():
 # ---------------------------------------------------------------------------------------------- config
 def test_defaults_are_the_papers():
     # config/planner.yaml is the rendering of PLANNER_SCHEMA (test_config_render); it keeps the paper's T, dt,
-    # N_mc, sigma and v_ref, with K = 2000 instead of 400; config/planner_paper.yaml is the paper's throughout
+    # N_mc, sigma and v_ref, with K = 1000 instead of 400; config/planner_paper.yaml is the paper's throughout
     def key(cfg):
         return (cfg["num_samples"], cfg["horizon"], cfg["dt"], cfg["n_mc"], cfg["risk_threshold"], cfg["cost"]["v_ref"])
-    assert key(PLANNER_SCHEMA.defaults()) == (2000, 20, 0.2, 20000, 0.05, 2.0)
+    assert key(PLANNER_SCHEMA.defaults()) == (1000, 20, 0.2, 20000, 0.05, 2.0)
     paper = PLANNER_SCHEMA.validate(load_yaml(os.path.join(ROOT, "config", "planner_paper.yaml")))
     assert key(paper) == (400, 20, 0.2, 20000, 0.05, 2.0)
 

@@ -283,11 +283,11 @@ PLANNER_SCHEMA = Schema(
         "threads": Field("int", 1, "torch.set_num_threads at construction (null: leave as is); the step's "
                          "tensors are small, so 1 is as fast and avoids oversubscription", nullable=True, minimum=1),
         "seed": Field("int", 0, "seed of the Halton set and of the Monte Carlo estimator", minimum=0),
-        "num_samples": Field("int", 2000, "K rollouts per step, brake and warm-start samples included (paper: "
-                             "400; 2000: 988 / 1000 against 978 / 1000 at K = 1000 on tuning seeds 31120-31319, "
-                             "12 collisions against 20, 0.2-0.8 s faster; 4000: as safe, 0.25 s faster still at twice "
-                             "the compute; docs/results/sweep.md, round 19; ~10-20 ms a step on one CPU thread)",
-                             minimum=3),
+        "num_samples": Field("int", 1000, "K rollouts per step, brake and warm-start samples included (paper: "
+                             "400; 1000: 295 / 300 against 290 / 300 successes on fresh seeds 40000-40099, "
+                             "docs/results/sweep.md, ~10 ms a step on one CPU thread); 2000: faster in every "
+                             "scenario of a held-out campaign (0.1-0.7 s) but 19 collisions against 16 in 1400 runs "
+                             "and 49 of 57 targets against 50, so not shipped (sweep.md, round 19)", minimum=3),
         "horizon": Field("int", 20, "T steps (paper: 20)", minimum=2),
         "dt": Field("float", 0.2, "step length [s] (paper: 0.2)", minimum=1e-3),
         "n_mc": Field("int", 20000, "Monte Carlo points per step for monte_carlo (paper: 20000)", minimum=1),
