@@ -22,7 +22,7 @@ threads: 1
 seed: 0                         # seed of the Halton set and of the Monte Carlo estimator; range >= 0
 # K rollouts per step, brake and warm-start samples included (paper: 400; 1000: 295 / 300 against 290 / 300 successes on
 # fresh seeds 40000-40099, docs/results/sweep.md, ~10 ms a step on one CPU thread); 2000: faster in every scenario of a
-# held-out campaign (0.1-0.7 s) but 19 collisions against 16 in 1400 runs and 49 of 57 targets against 50, so not
+# held-out campaign (0.06-0.66 s) but 19 collisions against 16 in 1400 runs and 49 of 57 targets against 50, so not
 # shipped (sweep.md, round 19); range >= 3
 num_samples: 1000
 horizon: 20                     # T steps (paper: 20); range >= 2

@@ -286,7 +286,7 @@ PLANNER_SCHEMA = Schema(
         "num_samples": Field("int", 1000, "K rollouts per step, brake and warm-start samples included (paper: "
                              "400; 1000: 295 / 300 against 290 / 300 successes on fresh seeds 40000-40099, "
                              "docs/results/sweep.md, ~10 ms a step on one CPU thread); 2000: faster in every "
-                             "scenario of a held-out campaign (0.1-0.7 s) but 19 collisions against 16 in 1400 runs "
+                             "scenario of a held-out campaign (0.06-0.66 s) but 19 collisions against 16 in 1400 runs "
                              "and 49 of 57 targets against 50, so not shipped (sweep.md, round 19)", minimum=3),
         "horizon": Field("int", 20, "T steps (paper: 20)", minimum=2),
         "dt": Field("float", 0.2, "step length [s] (paper: 0.2)", minimum=1e-3),
